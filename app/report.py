@@ -16,7 +16,7 @@ import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QFont, QGuiApplication, QImage, QPainter, QPen, QPolygonF
 
-from app.core.log_analysis import LogAnalysis, LogData
+from app.core.logs.analysis import LogAnalysis, LogData
 from app.core.types import ONE_SIDED_ROLES, ROLES
 
 MARGIN_LEFT = 70

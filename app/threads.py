@@ -4,7 +4,7 @@
 nothing of the loop runs on the GUI thread. The core reports back through the thread-safe
 `post_device_event` (every event, queued to the GUI) and `post_frame` (rate-limited: at most
 `max_frame_hz`, the latest frame wins, never a queue of stale frames). Headless code uses
-`app.core.input_loop.HeadlessInputThread` instead; this module is the only one that needs Qt.
+`app.core.input.loop.HeadlessInputThread` instead; this module is the only one that needs Qt.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ import evdev
 import numpy as np
 from evdev import AbsInfo
 
-from app.core.profiles import AxisConfig, FilterConfig, MatchRule, Profile, save_profile
+from app.core.processing.profiles import AxisConfig, FilterConfig, MatchRule, Profile, save_profile
 from app.core.types import AxisInfo, DeviceIdentity, DeviceInfo, DeviceKind, SafetyState
 from benchmarks._wire import report_bytes
 
@@ -124,8 +124,8 @@ def write_profile(profile: Profile, directory: Path) -> Path:
 def roll_table(info: DeviceInfo, profile: Profile) -> np.ndarray:
     """MANUAL_CONTROL y for every raw ABS_X value, computed by the app's own pipeline and payload
     code (so the benchmark's decoding can never drift from what the app sends)."""
-    from app.core.mavlink_link import manual_control_payload
-    from app.core.pipeline import Pipeline
+    from app.core.link.mavlink_link import manual_control_payload
+    from app.core.processing.pipeline import Pipeline
     from app.core.types import EV_ABS, InputBatch, InputEvent
 
     pipe = Pipeline()
@@ -242,7 +242,7 @@ def headless_core(url: str, profile_path: Path, policy: dict[str, Any]) -> Itera
     """A started, engaged CockpitCore reading a PipeInputDevice on its own input thread, as the
     bridge command runs it (plain thread, `core.run_input`)."""
     from app.core.engine import CockpitCore, CoreConfig
-    from app.core.sources import EvdevSource
+    from app.core.input.evdev_source import EvdevSource
 
     config = CoreConfig(sources=[], mavlink=url, profile_paths=[profile_path], **policy)
     core = CockpitCore(config)
@@ -290,7 +290,7 @@ class WindowSession:
         from PySide6.QtWidgets import QApplication
 
         from app.core.engine import CockpitCore
-        from app.core.sources import EvdevSource
+        from app.core.input.evdev_source import EvdevSource
         from app.main_window import MainWindow, StartOptions
         from app.settings import GuiSettings
 

@@ -35,8 +35,8 @@ if __package__ in (None, ""):
 import numpy as np
 
 from app.core import xdg
-from app.core.filters import EmaFilter, OneEuroFilter
-from app.core.profiles import FilterConfig
+from app.core.processing.filters import EmaFilter, OneEuroFilter
+from app.core.processing.profiles import FilterConfig
 from benchmarks import _harness as h
 
 RAW_MAX = 1023

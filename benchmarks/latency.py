@@ -31,7 +31,7 @@ if __package__ in (None, ""):
 
 import numpy as np
 
-from app.core.profiles import FilterConfig
+from app.core.processing.profiles import FilterConfig
 from benchmarks import _harness as h
 
 POLICIES: dict[str, dict[str, Any]] = {

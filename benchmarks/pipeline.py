@@ -29,8 +29,8 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.core import xdg
-from app.core.pipeline import Pipeline
-from app.core.profiles import FilterConfig, load_profile
+from app.core.processing.pipeline import Pipeline
+from app.core.processing.profiles import FilterConfig, load_profile
 from app.core.types import (
     EV_ABS,
     AxisInfo,
@@ -169,8 +169,8 @@ def four_devices(n: int) -> dict[str, Any]:
 
 def input_read(n: int) -> dict[str, Any]:
     """`InputLoop.run_once` for one report already in a real pipe: poll + read + decode + cut."""
-    from app.core.input_loop import InputLoop
-    from app.core.sources import EvdevSource
+    from app.core.input.evdev_source import EvdevSource
+    from app.core.input.loop import InputLoop
 
     info = h.bench_device_info()
     device = h.PipeInputDevice(info)
@@ -198,8 +198,8 @@ def input_read(n: int) -> dict[str, Any]:
 
 def safety_and_send(n: int) -> dict[str, Any]:
     """`SafetyArbiter.filter(frame, link.submit)` with a real link to a loopback UDP socket."""
-    from app.core.mavlink_link import MavlinkLink, SendPolicy
-    from app.core.safety import SafetyArbiter, SafetyConfig
+    from app.core.control.safety import SafetyArbiter, SafetyConfig
+    from app.core.link.mavlink_link import MavlinkLink, SendPolicy
     from app.core.types import SafetyState
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -14,7 +14,7 @@ import time
 import pytest
 
 from app.core.engine import free_udp_port
-from app.core.sim_vehicle import SimVehicle
+from app.core.sim.vehicle import SimVehicle
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.core.session_log import SessionLog
+from app.core.logs.session_log import SessionLog
 from app.core.types import ControlFrame, FrameResult
 
 BASE_NS = 2_000_000_000

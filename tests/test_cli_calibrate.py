@@ -10,9 +10,9 @@ import threading
 import time
 from pathlib import Path
 
-from app.core import evemu
-from app.core.demo import DEMO_PEDALS
-from app.core.profiles import load_profile
+from app.core.input import evemu
+from app.core.input.demo import DEMO_PEDALS
+from app.core.processing.profiles import load_profile
 from app.core.types import EV_ABS, EV_SYN, SYN_REPORT
 
 TREE = Path(__file__).resolve().parents[1]

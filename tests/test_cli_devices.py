@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from app import cli
-from app.core import devices
+from app.core.input import devices
 
 sys.path.insert(0, str(Path(__file__).parent / "core"))  # the evdev test doubles live there
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from app import cli
 from app.commands import record
-from app.core import devices, evemu
+from app.core.input import devices, evemu
 from app.core.types import EV_ABS, EV_SYN, SYN_REPORT
 
 sys.path.insert(0, str(Path(__file__).parent / "core"))  # the evdev test doubles live there

@@ -12,8 +12,8 @@ import pytest
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtTest import QTest
 
-from app.core.demo import demo_sources
 from app.core.engine import CockpitCore
+from app.core.input.demo import demo_sources
 from app.core.types import SafetyState
 from app.main_window import NO_MOTION_TEXT, MainWindow, StartOptions
 from app.settings import GuiSettings, load_settings
@@ -179,7 +179,7 @@ def test_demo_button_starts_demo_pilot(window, qtbot):
 
 def test_tuning_reaches_pipeline_at_once_and_saves(window, qtbot):
     from app.core import xdg
-    from app.core.profiles import load_profile
+    from app.core.processing.profiles import load_profile
 
     w = window(StartOptions(sources=("demo",)))
     qtbot.waitUntil(lambda: w.tuning.device.count() == 3, timeout=3000)
@@ -196,7 +196,7 @@ def test_tuning_reaches_pipeline_at_once_and_saves(window, qtbot):
 
 
 def test_session_log_plays_back_in_bars(window, qtbot, tmp_path):
-    from app.core.session_log import COLUMNS
+    from app.core.logs.session_log import COLUMNS
 
     log = tmp_path / "session.csv"
     lines = [",".join(COLUMNS)]

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from PySide6.QtGui import QImage
 
-from app.core.log_analysis import analyze_file
-from app.core.session_log import SessionLog
+from app.core.logs.analysis import analyze_file
+from app.core.logs.session_log import SessionLog
 from app.core.types import ControlFrame, FrameResult
 from app.report import FINAL_COLOUR, NORM_COLOUR, ReportError, envelope, render_report
 

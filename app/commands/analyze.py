@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from app.commands._arguments import positive_float
-from app.core.log_analysis import (
+from app.core.logs.analysis import (
     DEFAULT_REST_BAND,
     DEFAULT_REST_MIN_S,
     LogReadError,

@@ -1,9 +1,9 @@
 """`motion-cockpit calibrate`: the calibration wizard's steps in a terminal, for a headless cockpit.
 
-Same capture object as the GUI wizard (`app.core.calibration.CalibrationCapture`): move every
-axis to both ends → let go → one movement per function (axis and inversion detected) → a
-profile saved for the device's vendor:product. Nothing is written until the last step, and an
-existing profile is only replaced atomically, so Ctrl-C at any point leaves it untouched.
+Same capture object as the GUI wizard (`app.core.processing.calibration.CalibrationCapture`):
+move every axis to both ends → let go → one movement per function (axis and inversion detected)
+→ a profile saved for the device's vendor:product. Nothing is written until the last step, and
+an existing profile is only replaced atomically, so Ctrl-C at any point leaves it untouched.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ class _Feed:
     """The input loop on its own thread, handing the chosen device's batches to the capture."""
 
     def __init__(self, sources: list, device_id: str, feed: Callable) -> None:
-        from app.core.input_loop import InputLoop
+        from app.core.input.loop import InputLoop
 
         self._lock = threading.Lock()
         self._feed = feed
@@ -103,19 +103,19 @@ def _ask(prompt: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from app.core import xdg
-    from app.core.calibration import (
+    from app.core.input.opener import open_sources
+    from app.core.processing.calibration import (
         CalibrationCapture,
         CalibrationError,
         step_instruction,
         steps_for,
     )
-    from app.core.profiles import (
+    from app.core.processing.profiles import (
         ProfileError,
         ProfileStore,
         profile_filename,
         save_profile,
     )
-    from app.core.sources import open_sources
 
     try:
         sources = open_sources(args.source, grab=args.grab)
@@ -200,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _wait_for_step(capture, feed: _Feed):
-    from app.core.calibration import CalibrationError
+    from app.core.processing.calibration import CalibrationError
 
     deadline = time.monotonic() + STEP_TIMEOUT_S
     while time.monotonic() < deadline:

@@ -11,8 +11,8 @@ import json
 import sys
 from typing import Any
 
-from app.core import devices
-from app.core.session_log import axis_to_dict
+from app.core.input import devices
+from app.core.logs.session_log import axis_to_dict
 from app.core.types import DeviceInfo
 
 

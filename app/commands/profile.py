@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from app.core.profiles import (
+from app.core.processing.profiles import (
     ProfileEntry,
     ProfileError,
     ProfileStore,

@@ -13,7 +13,7 @@ import sys
 import time
 from typing import Any
 
-from app.core import devices, evemu
+from app.core.input import devices, evemu
 
 
 def register(subparsers: Any) -> None:

@@ -14,8 +14,8 @@ import threading
 import time
 from typing import Any
 
-from app.core.mavlink_link import LinkError
-from app.core.sim_vehicle import SimParams, SimVehicle
+from app.core.link.mavlink_link import LinkError
+from app.core.sim.vehicle import SimParams, SimVehicle
 
 DEFAULT_URL = "udpin:127.0.0.1:14560"
 

@@ -19,19 +19,20 @@ from typing import Any
 
 from app import __version__
 from app.core import xdg
-from app.core.input_loop import InputLoop, make_hotplug
-from app.core.mavlink_link import LinkStats, MavlinkLink, SendPolicy
-from app.core.pipeline import Pipeline
-from app.core.profiles import (
+from app.core.control.safety import SafetyArbiter, SafetyConfig
+from app.core.input.evdev_source import hotplug_opener
+from app.core.input.loop import InputLoop, make_hotplug
+from app.core.input.opener import open_sources
+from app.core.link.mavlink_link import LinkStats, MavlinkLink, SendPolicy
+from app.core.logs.session_log import LogStatus, SessionLog, device_to_dict
+from app.core.processing.pipeline import Pipeline
+from app.core.processing.profiles import (
     Profile,
     ProfileError,
     ProfileStore,
     load_profile,
     profile_to_dict,
 )
-from app.core.safety import SafetyArbiter, SafetyConfig
-from app.core.session_log import LogStatus, SessionLog, device_to_dict
-from app.core.sources import hotplug_opener, open_sources
 from app.core.types import (
     CENTRED_ROLES,
     ControlFrame,
@@ -226,7 +227,7 @@ class CockpitCore:
         self._supervisor.start()
 
     def _start_sim_vehicle(self) -> None:
-        from app.core.sim_vehicle import SimVehicle
+        from app.core.sim.vehicle import SimVehicle
 
         url = self.config.sim_vehicle_url or f"udpin:127.0.0.1:{free_udp_port()}"
         try:

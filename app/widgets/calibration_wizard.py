@@ -2,12 +2,12 @@
 still → assign functions by moving ("push the stick right", "press the right pedal") → preview
 the curves → name the profile and save it for that vendor:product in the user profile dir.
 
-The measuring is `app.core.calibration.CalibrationCapture`'s; the wizard only shows it. Samples
-come from `core.add_batch_listener` on the input thread: the listener only appends the batch to a
-deque (cheap, thread-safe), and a ≤ 60 Hz timer on the GUI thread feeds the capture and repaints.
-Nothing is written until the last page's Save: cancelling at any step leaves every existing
-profile file untouched. A device with any number of axes (pedals alone, a throttle quadrant)
-can be calibrated on its own; the assignment steps follow its kind and axes.
+The measuring is `app.core.processing.calibration.CalibrationCapture`'s; the wizard only shows
+it. Samples come from `core.add_batch_listener` on the input thread: the listener only appends
+the batch to a deque (cheap, thread-safe), and a ≤ 60 Hz timer on the GUI thread feeds the
+capture and repaints. Nothing is written until the last page's Save: cancelling at any step
+leaves every existing profile file untouched. A device with any number of axes (pedals alone, a
+throttle quadrant) can be calibrated on its own; the assignment steps follow its kind and axes.
 """
 
 from __future__ import annotations
@@ -34,14 +34,14 @@ from PySide6.QtWidgets import (
     QWizardPage,
 )
 
-from app.core.calibration import (
+from app.core.processing.calibration import (
     CalibrationCapture,
     CalibrationError,
     StepDetection,
     step_instruction,
     steps_for,
 )
-from app.core.profiles import (
+from app.core.processing.profiles import (
     HAT_CODES,
     MatchRule,
     Profile,

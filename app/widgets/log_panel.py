@@ -2,7 +2,7 @@
 play it back (play / pause, time slider).
 
 Shows the log writer's status and emits the operator's requests; it never writes or reads a
-log file itself (the core writes; app.core.log_analysis reads).
+log file itself (the core writes; app.core.logs.analysis reads).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Playback of a recorded session log in the cockpit's bars and plots (play / pause / seek).
 
-A plain model over `app.core.log_analysis.read_log` columns: position in seconds, the control
+A plain model over `app.core.logs.analysis.read_log` columns: position in seconds, the control
 values at that position and the window of samples before it, all by numpy indexing. The GUI
 timer drives it; it never touches the live core and never reads the file after `open`.
 No Qt here.
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.core.log_analysis import LogData, LogReadError, read_log
+from app.core.logs.analysis import LogData, LogReadError, read_log
 from app.core.types import ROLES
 
 

@@ -1,7 +1,7 @@
 """One raw axis during calibration: its full kernel range, the range captured so far, the
 current value and (after the rest step) the measured centre.
 
-Paints numbers it is given; the capture (app.core.calibration) measures them.
+Paints numbers it is given; the capture (app.core.processing.calibration) measures them.
 """
 
 from __future__ import annotations

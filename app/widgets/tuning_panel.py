@@ -2,13 +2,13 @@
 inversion, with a live response-curve plot; changes reach the pipeline at once, Save writes the
 profile into the user profile dir.
 
-The curve is `app.core.pipeline.static_response` (the pipeline's own chain in its own order —
-invert, dead zones, curve — never re-implemented here) over the calibrated device reading, and is
-recomputed only when a setting changes; the 60 Hz refresh moves one marker, placed at
-(`calibrated_input` of the axis's raw value, its final output), so filter lag shows as the
-marker trailing the curve. Validation is
-the profile parser's (`app.core.profiles.parse_profile`), so the panel never accepts a setting
-the pipeline or a later load would refuse.
+The curve is `app.core.processing.pipeline.static_response` (the pipeline's own chain in its own
+order — invert, dead zones, curve — never re-implemented here) over the calibrated device
+reading, and is recomputed only when a setting changes; the 60 Hz refresh moves one marker,
+placed at (`calibrated_input` of the axis's raw value, its final output), so filter lag shows as
+the marker trailing the curve. Validation is the profile parser's
+(`app.core.processing.profiles.parse_profile`), so the panel never accepts a setting the
+pipeline or a later load would refuse.
 """
 
 from __future__ import annotations
@@ -34,8 +34,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.core.pipeline import calibrated_input, static_response
-from app.core.profiles import (
+from app.core.processing.pipeline import calibrated_input, static_response
+from app.core.processing.profiles import (
     CURVE_TYPES,
     FILTER_TYPES,
     MAX_DEAD_ZONE,

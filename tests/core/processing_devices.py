@@ -6,7 +6,7 @@ copy facts from shared/devices/devices.json.
 
 from pathlib import Path
 
-from app.core.profiles import load_profile
+from app.core.processing.profiles import load_profile
 from app.core.types import (
     EV_ABS,
     EV_KEY,

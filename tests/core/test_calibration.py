@@ -17,9 +17,9 @@ from processing_devices import (
     shipped,
 )
 
-from app.core.calibration import CalibrationCapture, CalibrationError, propose_dead_zone
-from app.core.pipeline import Pipeline
-from app.core.profiles import parse_profile, profile_to_dict
+from app.core.processing.calibration import CalibrationCapture, CalibrationError, propose_dead_zone
+from app.core.processing.pipeline import Pipeline
+from app.core.processing.profiles import parse_profile, profile_to_dict
 
 MS = 1_000_000
 

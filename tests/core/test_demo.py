@@ -6,7 +6,7 @@ import itertools
 
 import pytest
 
-from app.core import demo
+from app.core.input import demo
 from app.core.types import EV_ABS, EV_SYN, SYN_REPORT
 
 RATE = 250

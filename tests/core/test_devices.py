@@ -7,8 +7,8 @@ import errno
 import pytest
 from evdev_fakes import FakeInputDevice, fake_pedals, fake_stick
 
-from app.core import devices
-from app.core.devices import classify
+from app.core.input import devices
+from app.core.input.devices import classify
 from app.core.types import DeviceKind
 
 X, Y, Z, RX, RY, RZ, THR, RUD, HX, HY = 0, 1, 2, 3, 4, 5, 6, 7, 0x10, 0x11

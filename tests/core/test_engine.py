@@ -11,7 +11,7 @@ import time
 import pytest
 
 from app.core.engine import CockpitCore, CoreConfig
-from app.core.sources import EvdevSource
+from app.core.input.evdev_source import EvdevSource
 from app.core.types import EV_ABS, EV_SYN, SYN_REPORT, SafetyState
 from tests.core.evdev_fakes import fake_pedals, fake_stick
 

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from app.core import demo, evemu
-from app.core.evemu import EvemuError, EvemuSource, RecordedEvent
-from app.core.sources import SourceEnded
+from app.core.input import demo, evemu
+from app.core.input.evemu import EvemuError, EvemuSource, RecordedEvent
+from app.core.input.source import SourceEnded
 from app.core.types import EV_ABS, EV_KEY, EV_SYN, SYN_REPORT, DeviceKind
 
 FIXTURES = Path(__file__).parents[1] / "fixtures"

@@ -5,7 +5,7 @@ import random
 
 import pytest
 
-from app.core.filters import EmaFilter, OneEuroFilter, RangeValidator, SpikeRejector
+from app.core.processing.filters import EmaFilter, OneEuroFilter, RangeValidator, SpikeRejector
 
 MS = 1_000_000  # ns
 

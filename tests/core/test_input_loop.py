@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from evdev_fakes import fake_pedals, fake_stick
 
-from app.core import demo, evemu
-from app.core.input_loop import HeadlessInputThread, InputLoop, RescanHotplug
-from app.core.sources import EvdevSource
+from app.core.input import demo, evemu
+from app.core.input.evdev_source import EvdevSource
+from app.core.input.loop import HeadlessInputThread, InputLoop, RescanHotplug
 from app.core.types import EV_ABS, EV_KEY, EV_SYN, SYN_DROPPED, SYN_REPORT
 
 FIXTURES = Path(__file__).parents[1] / "fixtures"
@@ -257,8 +257,8 @@ def test_recording_ends_as_lost():
 
 def test_replay_a_recording_through_loop_and_pipeline():
     from app.core import xdg
-    from app.core.pipeline import Pipeline
-    from app.core.profiles import ProfileStore
+    from app.core.processing.pipeline import Pipeline
+    from app.core.processing.profiles import ProfileStore
 
     store = ProfileStore(xdg.shipped_profiles_dir(), xdg.user_profiles_dir())
     pipeline = Pipeline()

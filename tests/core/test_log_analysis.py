@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.core.log_analysis import (
+from app.core.logs.analysis import (
     LogReadError,
     analyze,
     analyze_file,
@@ -18,7 +18,7 @@ from app.core.log_analysis import (
     read_log,
     rest_windows,
 )
-from app.core.session_log import COLUMNS, SessionLog, percentile
+from app.core.logs.session_log import COLUMNS, SessionLog, percentile
 from app.core.types import ControlFrame, FrameResult
 
 BASE_NS = 1_000_000_000

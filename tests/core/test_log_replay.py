@@ -11,17 +11,18 @@ from pathlib import Path
 
 import pytest
 
-from app.core.input_loop import InputLoop
-from app.core.log_replay import (
+from app.core.input.log_replay import (
     MSC_SCAN,
     LogReplayError,
     build_timeline_steps,
     open_log_sources,
 )
-from app.core.pipeline import Pipeline
-from app.core.profiles import FilterConfig, Profile, generic_profile
-from app.core.session_log import SessionLog, device_to_dict
-from app.core.sources import SourceEnded, open_sources
+from app.core.input.loop import InputLoop
+from app.core.input.opener import open_sources
+from app.core.input.source import SourceEnded
+from app.core.logs.session_log import SessionLog, device_to_dict
+from app.core.processing.pipeline import Pipeline
+from app.core.processing.profiles import FilterConfig, Profile, generic_profile
 from app.core.types import (
     EV_ABS,
     EV_KEY,

@@ -10,7 +10,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from app.core.mavlink_link import (
+from app.core.link.mavlink_link import (
     LinkError,
     MavlinkLink,
     RcChannelMap,
@@ -20,7 +20,7 @@ from app.core.mavlink_link import (
     rc_override_payload,
     statustext_detail,
 )
-from app.core.sim_vehicle import SimVehicle
+from app.core.sim.vehicle import SimVehicle
 from app.core.types import ControlFrame
 
 

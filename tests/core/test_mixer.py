@@ -1,6 +1,6 @@
 """Mixer: who owns which control when stick, throttle and pedals fly together."""
 
-from app.core.mixer import (
+from app.core.processing.mixer import (
     MixerDevice,
     button_bits,
     device_kind,

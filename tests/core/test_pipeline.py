@@ -25,8 +25,8 @@ from processing_devices import (
     shipped,
 )
 
-from app.core.pipeline import Pipeline
-from app.core.profiles import CurveConfig, FilterConfig, Profile
+from app.core.processing.pipeline import Pipeline
+from app.core.processing.profiles import CurveConfig, FilterConfig, Profile
 from app.core.types import InputBatch
 
 MS = 1_000_000

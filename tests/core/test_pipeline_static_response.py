@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.core import shaping
-from app.core.pipeline import Pipeline, calibrated_input, static_response
-from app.core.profiles import AxisConfig, Calibration, CurveConfig, FilterConfig, Profile
+from app.core.processing import shaping
+from app.core.processing.pipeline import Pipeline, calibrated_input, static_response
+from app.core.processing.profiles import AxisConfig, Calibration, CurveConfig, FilterConfig, Profile
 from app.core.types import EV_ABS, AxisInfo, DeviceIdentity, DeviceInfo, InputBatch, InputEvent
 
 CODE = 6  # ABS_THROTTLE; the role decides centred or one-sided, not the code

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from app.core import profiles as P
+from app.core.processing import profiles as P
 from app.core.types import AxisInfo, DeviceIdentity, DeviceInfo, DeviceKind
 
 SHIPPED = Path(__file__).resolve().parents[2] / "profiles"

@@ -6,7 +6,7 @@ import threading
 
 import pytest
 
-from app.core.safety import EngageResult, SafetyArbiter, SafetyConfig
+from app.core.control.safety import EngageResult, SafetyArbiter, SafetyConfig
 from app.core.types import ControlFrame, SafetyState
 
 MS = 1_000_000

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core.log_analysis import read_log
-from app.core.session_log import COLUMNS, SessionLog, SessionLogError
+from app.core.logs.analysis import read_log
+from app.core.logs.session_log import COLUMNS, SessionLog, SessionLogError
 from app.core.types import ControlFrame, FrameResult, SafetyState, VehicleState
 
 REPO = Path(__file__).resolve().parents[2]
@@ -282,7 +282,7 @@ _KILLED_WRITER = textwrap.dedent(
     """
     import sys, time
     from pathlib import Path
-    from app.core.session_log import SessionLog
+    from app.core.logs.session_log import SessionLog
     from app.core.types import ControlFrame, FrameResult
     log = SessionLog(Path(sys.argv[1]), flush_interval_s=0.02)
     path = log.open({"note": "killed mid-session"})

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from app.core import shaping
+from app.core.processing import shaping
 
 # A calibrated axis: lo < centre < hi, integers like evdev gives (centre may sit off mid-range).
 axes = st.tuples(st.integers(-40000, 40000), st.integers(2, 70000), st.floats(0.02, 0.98)).map(

@@ -10,7 +10,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from app.core.sim_vehicle import ALTCTL, LAND, STABILIZED, SimParams, SimVehicle, SimVehicleModel
+from app.core.sim.vehicle import ALTCTL, LAND, STABILIZED, SimParams, SimVehicle, SimVehicleModel
 
 
 def fly(model: SimVehicleModel, seconds: float, **sticks: float) -> None:

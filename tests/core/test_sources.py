@@ -9,7 +9,9 @@ import time
 import pytest
 from evdev_fakes import fake_pedals, fake_stick
 
-from app.core.sources import EvdevSource, Source, open_sources
+from app.core.input.evdev_source import EvdevSource
+from app.core.input.opener import open_sources
+from app.core.input.source import Source
 from app.core.types import EV_ABS, EV_KEY, EV_SYN, SYN_REPORT, DeviceKind
 
 

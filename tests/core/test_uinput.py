@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from app.core.input_loop import InputLoop
-from app.core.sources import open_evdev_source
+from app.core.input.evdev_source import open_evdev_source
+from app.core.input.loop import InputLoop
 from app.core.types import EV_ABS, EV_SYN, SYN_REPORT, DeviceKind
 
 pytestmark = [

@@ -10,8 +10,8 @@ import pytest
 from PySide6.QtWidgets import QWizard
 
 from app.core import xdg
-from app.core.demo import DEMO_PEDALS, DEMO_STICK, DEMO_THROTTLE
-from app.core.profiles import ProfileStore, generic_profile, load_profile, save_profile
+from app.core.input.demo import DEMO_PEDALS, DEMO_STICK, DEMO_THROTTLE
+from app.core.processing.profiles import ProfileStore, generic_profile, load_profile, save_profile
 from app.core.types import EV_ABS, DeviceInfo, InputBatch, InputEvent
 from app.widgets.calibration_wizard import CalibrationWizard, steps_for
 

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from app.core.profiles import AxisConfig, CurveConfig
-from app.core.session_log import COLUMNS
+from app.core.logs.session_log import COLUMNS
+from app.core.processing.profiles import AxisConfig, CurveConfig
 from app.settings import GuiSettings, load_settings, save_settings, settings_path
 from app.widgets.connections_panel import ConnectionsPanel
 from app.widgets.playback import LogPlayback, PlaybackError

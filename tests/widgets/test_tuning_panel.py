@@ -9,8 +9,8 @@ import pytest
 from PySide6.QtCore import QPointF
 
 from app.core.engine import AxisValue, DeviceStatus
-from app.core.pipeline import Pipeline, static_response
-from app.core.profiles import AxisConfig, CurveConfig, FilterConfig, Profile
+from app.core.processing.pipeline import Pipeline, static_response
+from app.core.processing.profiles import AxisConfig, CurveConfig, FilterConfig, Profile
 from app.core.types import AxisInfo, DeviceIdentity, DeviceInfo, DeviceKind
 from app.widgets.tuning_panel import response_curve
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from app.core import devices
-from app.core.sources import Source, SourceEnded
+from app.core.input import devices
+from app.core.input.source import Source, SourceEnded
 from app.core.types import (
     EV_ABS,
     EV_SYN,

@@ -23,11 +23,11 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from app.core import shaping
-from app.core.filters import EmaFilter, OneEuroFilter, SpikeRejector
-from app.core.mixer import MixerDevice, RoleMap, button_bits, device_kind, resolve_roles
-from app.core.profiles import AxisConfig, CurveConfig, Profile, check_against_device
-from app.core.shaping import MonotoneCurve, mirrored_points
+from app.core.processing import shaping
+from app.core.processing.filters import EmaFilter, OneEuroFilter, SpikeRejector
+from app.core.processing.mixer import MixerDevice, RoleMap, button_bits, device_kind, resolve_roles
+from app.core.processing.profiles import AxisConfig, CurveConfig, Profile, check_against_device
+from app.core.processing.shaping import MonotoneCurve, mirrored_points
 from app.core.types import (
     EV_ABS,
     EV_KEY,

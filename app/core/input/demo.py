@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from app.core import devices
+from app.core.input import devices
 from app.core.types import (
     EV_ABS,
     EV_SYN,

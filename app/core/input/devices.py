@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from app.core import profiles as profile_format
+from app.core.processing import profiles as profile_format
 from app.core.types import AxisInfo, DeviceIdentity, DeviceInfo, DeviceKind
 
 log = logging.getLogger(__name__)
@@ -299,7 +299,7 @@ def profile_names(infos: Iterable[DeviceInfo]) -> dict[str, str]:
     available (the processing layer is optional for discovery)."""
     try:
         from app.core import xdg
-        from app.core.profiles import ProfileStore
+        from app.core.processing.profiles import ProfileStore
     except ImportError as exc:
         log.debug("profiles not available: %s", exc)
         return {}

@@ -20,8 +20,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import TextIO
 
-from app.core import devices
-from app.core.sources import SourceEnded, is_fifo_or_tty
+from app.core.input import devices
+from app.core.input.source import SourceEnded, is_fifo_or_tty
 from app.core.types import (
     EV_ABS,
     EV_KEY,

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from app.core.profiles import (
+from app.core.processing.profiles import (
     HAT_CODES,
     MAX_DEAD_ZONE,
     AxisConfig,

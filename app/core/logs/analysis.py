@@ -3,7 +3,7 @@
 `read_log` parses what it can and collects one warning per bad line ("FILE:LINE: what is
 wrong"); it raises `LogReadError` only when nothing at all could be read (missing file, no
 header). `analyze` turns the parsed columns into the numbers `motion-cockpit analyze` prints.
-The format is the one `app.core.session_log` writes (docs/log-format.md); columns are looked up
+The format is the one `app.core.logs.session_log` writes (docs/log-format.md); columns are looked up
 by name, so extra or reordered columns are fine.
 
 Offline only: never used on the control path; no Qt here (the PNG report is `app.report`).
@@ -20,7 +20,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from app.core.session_log import EVENT_ROW, FRAME_ROW, latency_summary
+from app.core.logs.session_log import EVENT_ROW, FRAME_ROW, latency_summary
 from app.core.types import CENTRED_ROLES, ROLES
 
 DEFAULT_REST_BAND = 0.02  # ± normalised units the value may wander and still be "at rest"

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from app.core.log_analysis import LogReadError, read_log
-from app.core.session_log import device_from_dict
-from app.core.sources import SourceEnded
+from app.core.input.source import SourceEnded
+from app.core.logs.analysis import LogReadError, read_log
+from app.core.logs.session_log import device_from_dict
 from app.core.types import EV_ABS, EV_MSC, EV_SYN, ROLES, SYN_REPORT, DeviceInfo, InputEvent
 
 log = logging.getLogger(__name__)

@@ -1,0 +1,64 @@
+"""Open the sources a command-line spec names (`evdev`, `evdev:NODE`, `evemu:FILE`, `demo`,
+`log:FILE`). Sits above the concrete sources and picks one by its spec; they never import it.
+"""
+
+from __future__ import annotations
+
+import errno
+
+from app.core.input import devices
+from app.core.input.demo import demo_sources
+from app.core.input.evdev_source import EvdevSource, open_evdev_source
+from app.core.input.evemu import open_evemu_source
+from app.core.input.log_replay import open_log_sources
+from app.core.input.source import Source
+
+SPEC_FORMS = (
+    "evdev (all discovered devices), evdev:/dev/input/eventN, evemu:FILE (evemu:- = stdin), "
+    "demo, log:FILE"
+)
+
+
+def open_sources(
+    spec: str, *, input_dir: str = devices.DEFAULT_INPUT_DIR, grab: bool = False
+) -> list[Source]:
+    """Sources for a command-line spec (see SPEC_FORMS). Raises ValueError / OSError with a message
+    that names the spec and the fix."""
+    kind, sep, arg = spec.partition(":")
+    kind = kind.strip().lower()
+    if kind == "evdev" and not sep:
+        found, opened = devices.discover(input_dir, keep_open=True)
+        sources: list[Source] = []
+        try:
+            for info in found.devices:
+                sources.append(EvdevSource(opened.pop(info.path), info=info, grab=grab))
+        except OSError:
+            for src in sources:
+                src.close()
+            for dev in opened.values():
+                dev.close()
+            raise
+        if not sources:
+            raise OSError(errno.ENODEV, found.explanation())
+        return sources
+    if kind == "evdev":
+        if not arg:
+            raise ValueError(f"source {spec!r}: give the device node, e.g. evdev:/dev/input/event3")
+        source = open_evdev_source(arg, grab=grab)
+        if source is None:
+            raise ValueError(
+                f"source {spec!r}: {arg} is not a joystick, throttle or pedals "
+                "(no absolute axes or joystick buttons); see `motion-cockpit devices`"
+            )
+        return [source]
+    if kind == "evemu":
+        if not arg:
+            raise ValueError(f"source {spec!r}: give a recording file, or - for stdin")
+        return [open_evemu_source(arg)]
+    if kind == "demo" and not arg:
+        return list(demo_sources())
+    if kind == "log":
+        if not arg:
+            raise ValueError(f"source {spec!r}: give a session log file (log:FILE.csv)")
+        return list(open_log_sources(arg))
+    raise ValueError(f"unknown source {spec!r}; valid forms: {SPEC_FORMS}")
