@@ -3,6 +3,8 @@ state timeline. Drawn with QPainter on a QImage, so it runs offscreen (QT_QPA_PL
 with no window and no display.
 
 Offline only (the `analyze --report` command); never imported by app/core or the control path.
+It lives in `app/`, not next to the analysis in `app/core/logs/`, because drawing needs QtGui
+and `app/core` never imports Qt (the headless bridge runs without it).
 Long logs are reduced to a min/max envelope per pixel column in numpy, so spikes stay visible
 and drawing cost depends on the picture size, not the log length.
 """

@@ -124,7 +124,7 @@ def write_profile(profile: Profile, directory: Path) -> Path:
 def roll_table(info: DeviceInfo, profile: Profile) -> np.ndarray:
     """MANUAL_CONTROL y for every raw ABS_X value, computed by the app's own pipeline and payload
     code (so the benchmark's decoding can never drift from what the app sends)."""
-    from app.core.link.mavlink_link import manual_control_payload
+    from app.core.link import manual_control_payload
     from app.core.processing.pipeline import Pipeline
     from app.core.types import EV_ABS, InputBatch, InputEvent
 

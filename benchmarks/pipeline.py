@@ -199,7 +199,7 @@ def input_read(n: int) -> dict[str, Any]:
 def safety_and_send(n: int) -> dict[str, Any]:
     """`SafetyArbiter.filter(frame, link.submit)` with a real link to a loopback UDP socket."""
     from app.core.control.safety import SafetyArbiter, SafetyConfig
-    from app.core.link.mavlink_link import MavlinkLink, SendPolicy
+    from app.core.link import MavlinkLink, SendPolicy
     from app.core.types import SafetyState
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

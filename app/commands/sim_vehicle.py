@@ -14,7 +14,7 @@ import threading
 import time
 from typing import Any
 
-from app.core.link.mavlink_link import LinkError
+from app.core.link import LinkError
 from app.core.sim.vehicle import SimParams, SimVehicle
 
 DEFAULT_URL = "udpin:127.0.0.1:14560"

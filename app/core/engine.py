@@ -23,7 +23,7 @@ from app.core.control.safety import SafetyArbiter, SafetyConfig
 from app.core.input.evdev_source import hotplug_opener
 from app.core.input.loop import InputLoop, make_hotplug
 from app.core.input.opener import open_sources
-from app.core.link.mavlink_link import LinkStats, MavlinkLink, SendPolicy
+from app.core.link import LinkStats, MavlinkLink, SendPolicy
 from app.core.logs.session_log import LogStatus, SessionLog, device_to_dict
 from app.core.processing.pipeline import Pipeline
 from app.core.processing.profiles import (

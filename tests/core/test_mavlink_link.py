@@ -10,7 +10,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from app.core.link.mavlink_link import (
+from app.core.link import (
     LinkError,
     MavlinkLink,
     RcChannelMap,

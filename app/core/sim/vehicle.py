@@ -26,7 +26,7 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from app.core.link.mavlink_link import FORCE_DISARM_MAGIC, open_mavlink2, reset_parser
+from app.core.link import FORCE_DISARM_MAGIC, open_mavlink2, reset_parser
 
 log = logging.getLogger(__name__)
 
