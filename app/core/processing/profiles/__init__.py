@@ -1,0 +1,94 @@
+"""Device profiles: the versioned JSON format, its validation, the profile store, generic profiles.
+
+A profile says, for one device brand, which axis does what (role), how it is calibrated, its
+dead zones, filter, spike threshold, response curve and inversion, and which button triggers
+which action. The format is documented in docs/profile-format.md.
+
+The package is split by what each part does; import the public names from here:
+- `codes`: kernel event code names (ABS_X, BTN_TRIGGER) and their hex fallbacks;
+- `format`: the dataclasses, `ProfileError`, validation (`parse_profile`), reading one file
+  (`load_profile`), the JSON document (`profile_to_dict`) and `check_against_device`;
+- `generic`: a starting profile derived from a device's capabilities;
+- `store`: atomic saving and `ProfileStore` (shipped profiles plus the user's XDG dir, matching).
+Pure data and file I/O only: no Qt, and nothing here runs per sample.
+"""
+
+from app.core.processing.profiles.codes import (
+    ABS_CODES,
+    ABS_NAMES,
+    BUTTON_CODES,
+    BUTTON_NAMES,
+    HAT_CODES,
+    axis_code,
+    axis_name,
+    button_code,
+    button_name,
+)
+from app.core.processing.profiles.format import (
+    CURVE_TYPES,
+    DEFAULT_DEAD_ZONE_CENTRED,
+    DEFAULT_DEAD_ZONE_ONE_SIDED,
+    FILTER_TYPES,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    KINDS,
+    MAX_DEAD_ZONE,
+    YAW_SOURCES,
+    AxisConfig,
+    ButtonConfig,
+    Calibration,
+    CurveConfig,
+    FilterConfig,
+    MatchRule,
+    Profile,
+    ProfileError,
+    check_against_device,
+    load_profile,
+    parse_profile,
+    profile_to_dict,
+)
+from app.core.processing.profiles.generic import generic_profile
+from app.core.processing.profiles.store import (
+    ProfileEntry,
+    ProfileStore,
+    profile_filename,
+    save_profile,
+)
+
+__all__ = [
+    "ABS_CODES",
+    "ABS_NAMES",
+    "BUTTON_CODES",
+    "BUTTON_NAMES",
+    "CURVE_TYPES",
+    "DEFAULT_DEAD_ZONE_CENTRED",
+    "DEFAULT_DEAD_ZONE_ONE_SIDED",
+    "FILTER_TYPES",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "HAT_CODES",
+    "KINDS",
+    "MAX_DEAD_ZONE",
+    "YAW_SOURCES",
+    "AxisConfig",
+    "ButtonConfig",
+    "Calibration",
+    "CurveConfig",
+    "FilterConfig",
+    "MatchRule",
+    "Profile",
+    "ProfileEntry",
+    "ProfileError",
+    "ProfileStore",
+    "axis_code",
+    "axis_name",
+    "button_code",
+    "button_name",
+    "check_against_device",
+    "generic_profile",
+    "load_profile",
+    "parse_profile",
+    "profile_filename",
+    "profile_to_dict",
+    "save_profile",
+]
