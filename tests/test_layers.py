@@ -18,10 +18,11 @@ ROOT = Path(__file__).resolve().parents[1]
 APP = ROOT / "app"
 
 # Layer of app.core -> the layers it may import (besides itself). docs/architecture.md.
-BASE = {"types", "xdg"}
+BASE = {"types", "xdg", "untrusted"}
 ALLOWED: dict[str, set[str]] = {
     "types": set(),
     "xdg": set(),
+    "untrusted": set(),
     "processing": BASE,
     "logs": BASE,
     "control": BASE,

@@ -234,6 +234,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         for note in core.startup_notes:
             print(f"bridge: {note}", flush=True)
+        for problem in core.profiles.problems:  # broken / duplicate profile files, named once
+            print(f"bridge: profile: {problem}", flush=True)
         for device in core.snapshot().devices:
             ident = device.info.identity
             roles = ", ".join(device.roles) or "no controls"

@@ -11,8 +11,10 @@ import json
 import sys
 from typing import Any
 
+from app.core import xdg
 from app.core.input import devices
 from app.core.logs.session_log import axis_to_dict
+from app.core.processing.profiles import ProfileStore
 from app.core.types import DeviceInfo
 
 
@@ -84,7 +86,9 @@ def format_table(found: devices.Discovery, profiles: dict[str, str]) -> str:
 
 def handler(args: argparse.Namespace) -> int:
     found = devices.discover_devices(args.input_dir)
-    profiles = devices.profile_names(found.devices)
+    # One store for all devices, so a broken or duplicate profile file is named once.
+    store = ProfileStore(xdg.shipped_profiles_dir(), xdg.user_profiles_dir())
+    profiles = {info.path: store.match(info).name for info in found.devices}
     explanation = found.explanation()
     if args.json:
         doc = {
@@ -94,6 +98,7 @@ def handler(args: argparse.Namespace) -> int:
                 {"path": p.path, "errno": p.errno, "message": p.message} for p in found.problems
             ],
             "message": explanation,
+            "profile_problems": store.problems,
         }
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -105,4 +110,6 @@ def handler(args: argparse.Namespace) -> int:
     other = [p for p in found.problems if p not in found.permission_denied]
     for problem in other:
         print(f"{problem.path}: {problem.message}", file=sys.stderr)
+    for problem in store.problems:
+        print(f"devices: profile: {problem}", file=sys.stderr)
     return 0

@@ -22,6 +22,7 @@ from app.core.processing.profiles import (
     load_profile,
 )
 from app.core.types import ROLE_UNUSED
+from app.core.untrusted import display_path
 
 
 def register(subparsers: Any) -> None:
@@ -72,7 +73,7 @@ def _roles(entry: ProfileEntry) -> str:
 def _entry_dict(entry: ProfileEntry) -> dict[str, Any]:
     profile = entry.profile
     return {
-        "path": str(entry.path),
+        "path": display_path(entry.path),
         "origin": entry.origin,
         "valid": profile is not None,
         "name": profile.name if profile else None,
@@ -106,16 +107,18 @@ def list_handler(args: argparse.Namespace) -> int:
             print(f"  none{note}")
         for entry in mine:
             if entry.profile is None:
-                print(f"  {entry.path.name}: FAILED TO LOAD")
+                print(f"  {display_path(entry.path.name)}: FAILED TO LOAD")
                 for problem in entry.problems:
                     print(f"      {problem}")
                 continue
             hidden = f"  [replaced by {entry.overridden_by}]" if entry.overridden_by else ""
-            print(f"  {entry.path.name}: {entry.profile.name}{hidden}")
+            print(f"  {display_path(entry.path.name)}: {entry.profile.name}{hidden}")
             print(f"      match: {entry.profile.match.describe()}")
             roles = _roles(entry)
             if roles:
                 print(f"      roles: {roles}")
+    for notice in store.notices:
+        print(f"note: {notice}")
     failed = [e for e in entries if e.profile is None]
     if failed:
         print(f"{len(failed)} profile file(s) failed to load; fix them or remove them.")
@@ -133,7 +136,7 @@ def check_handler(args: argparse.Namespace) -> int:
                 print(problem, file=sys.stderr)
             continue
         if not args.quiet:
-            print(f"{path}: ok ({profile.name}; {profile.match.describe()})")
+            print(f"{display_path(path)}: ok ({profile.name}; {profile.match.describe()})")
     if bad:
         print(f"{bad} of {len(args.paths)} profile file(s) invalid", file=sys.stderr)
         return 1

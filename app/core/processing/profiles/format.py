@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from app.core import untrusted
 from app.core.processing.profiles.codes import axis_code, axis_name, button_code, button_name
 from app.core.types import (
     ACTIONS,
@@ -177,6 +178,15 @@ class _Problems:
         self.items.append(f"{self.where}: {fieldname}: {message}")
 
 
+def _show(value: Any) -> str:
+    # A bad value quoted in a message, cut short: a 100 KB list must not become a 100 KB line.
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -196,7 +206,7 @@ def _number(
     value = data[key]
     fieldname = f"{where}.{key}"
     if not _is_number(value):
-        problems.add(fieldname, f"{json.dumps(value)} is not a number")
+        problems.add(fieldname, f"{_show(value)} is not a number")
         return default
     low_bad = lo is not None and (value <= lo if lo_open else value < lo)
     if low_bad or (hi is not None and value > hi):
@@ -229,12 +239,12 @@ def _parse_match(data: Any, problems: _Problems) -> MatchRule:
         if isinstance(item, str) and re.fullmatch(r"[0-9a-fA-F]{4}:[0-9a-fA-F]{4}", item):
             usb.append(item.lower())
         else:
-            problems.add(f"match.usb[{i}]", f"{json.dumps(item)} is not a 'vvvv:pppp' hex id")
+            problems.add(f"match.usb[{i}]", f"{_show(item)} is not a 'vvvv:pppp' hex id")
     for i, item in enumerate(data.get("name", [])):
         if isinstance(item, str) and item:
             names.append(item)
         else:
-            problems.add(f"match.name[{i}]", f"{json.dumps(item)} is not a non-empty name glob")
+            problems.add(f"match.name[{i}]", f"{_show(item)} is not a non-empty name glob")
     if not isinstance(data.get("usb", []), list):
         problems.add("match.usb", "must be a list of 'vvvv:pppp' ids")
     if not isinstance(data.get("name", []), list):
@@ -257,15 +267,18 @@ def _parse_calibration(data: Any, where: str, problems: _Problems) -> Calibratio
     for key in ("min", "max"):
         value = data.get(key)
         if not (isinstance(value, int) and not isinstance(value, bool)):
-            problems.add(f"{where}.{key}", f"{json.dumps(value)} is not an integer raw value")
+            problems.add(f"{where}.{key}", f"{_show(value)} is not an integer raw value")
             ok = False
     centre = data.get("centre")
     if centre is not None and not _is_number(centre):
-        problems.add(f"{where}.centre", f"{json.dumps(centre)} is not a number")
+        problems.add(f"{where}.centre", f"{_show(centre)} is not a number")
         ok = False
     if not ok:
         return None
     lo, hi = data["min"], data["max"]
+    if not (-RAW_LIMIT <= lo < RAW_LIMIT and -RAW_LIMIT <= hi < RAW_LIMIT):
+        problems.add(where, f"min {lo} / max {hi}: raw values are 32-bit (±{RAW_LIMIT})")
+        return None
     if lo >= hi:
         problems.add(where, f"min {lo} must be below max {hi}")
         return None
@@ -280,7 +293,7 @@ def _parse_filter(data: Any, where: str, problems: _Problems) -> FilterConfig:
         return FilterConfig()
     if not isinstance(data, dict) or data.get("type") not in FILTER_TYPES:
         kind = data.get("type") if isinstance(data, dict) else data
-        problems.add(f"{where}.type", f"{json.dumps(kind)} is not one of {', '.join(FILTER_TYPES)}")
+        problems.add(f"{where}.type", f"{_show(kind)} is not one of {', '.join(FILTER_TYPES)}")
         return FilterConfig()
     kind = data["type"]
     if kind == "none":
@@ -313,7 +326,7 @@ def _parse_curve(data: Any, role: str, where: str, problems: _Problems) -> Curve
         return CurveConfig()
     if not isinstance(data, dict) or data.get("type") not in CURVE_TYPES:
         kind = data.get("type") if isinstance(data, dict) else data
-        problems.add(f"{where}.type", f"{json.dumps(kind)} is not one of {', '.join(CURVE_TYPES)}")
+        problems.add(f"{where}.type", f"{_show(kind)} is not one of {', '.join(CURVE_TYPES)}")
         return CurveConfig()
     kind = data["type"]
     if kind == "linear":
@@ -334,7 +347,7 @@ def _parse_curve(data: Any, role: str, where: str, problems: _Problems) -> Curve
     points: list[tuple[float, float]] = []
     for i, p in enumerate(raw_points):
         if not (isinstance(p, list) and len(p) == 2 and all(_is_number(v) for v in p)):
-            problems.add(f"{pfield}[{i}]", f"{json.dumps(p)} is not an [x, y] pair of numbers")
+            problems.add(f"{pfield}[{i}]", f"{_show(p)} is not an [x, y] pair of numbers")
             return CurveConfig()
         points.append((float(p[0]), float(p[1])))
     for i in range(1, len(points)):
@@ -381,7 +394,7 @@ def _parse_axis(data: Any, where: str, problems: _Problems) -> AxisConfig | None
     role = data.get("role")
     if role not in (*ROLES, ROLE_UNUSED):
         problems.add(
-            f"{where}.role", f"{json.dumps(role)} is not one of {', '.join((*ROLES, ROLE_UNUSED))}"
+            f"{where}.role", f"{_show(role)} is not one of {', '.join((*ROLES, ROLE_UNUSED))}"
         )
         return None
     default_dz = (
@@ -394,7 +407,7 @@ def _parse_axis(data: Any, where: str, problems: _Problems) -> AxisConfig | None
     spike = _number(data, "spike_threshold", where, problems, None, 0.0, 1.0, lo_open=True)
     invert = data.get("invert", False)
     if not isinstance(invert, bool):
-        problems.add(f"{where}.invert", f"{json.dumps(invert)} is not true or false")
+        problems.add(f"{where}.invert", f"{_show(invert)} is not true or false")
         invert = False
     return AxisConfig(
         role=role,
@@ -415,7 +428,7 @@ def _parse_button(data: Any, where: str, problems: _Problems) -> ButtonConfig | 
     _check_keys(data, ("action", "mode"), where, problems)
     action = data.get("action")
     if action not in ACTIONS:
-        problems.add(f"{where}.action", f"{json.dumps(action)} is not one of {', '.join(ACTIONS)}")
+        problems.add(f"{where}.action", f"{_show(action)} is not one of {', '.join(ACTIONS)}")
         return None
     mode = data.get("mode")
     if action == "mode":
@@ -434,18 +447,18 @@ _TOP_KEYS = ("format", "version", "name", "notes", "kind", "match", "yaw_source"
 def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
     """Validate a decoded JSON document and build the Profile; raises ProfileError listing every
     problem as `SOURCE: FIELD: what is wrong`."""
-    where = str(source)
+    where = untrusted.display_path(source)
     problems = _Problems(where)
     if not isinstance(data, dict):
         raise ProfileError([f"{where}: (top level): must be a JSON object"])
     _check_keys(data, _TOP_KEYS, "", problems)
     if data.get("format") != FORMAT_NAME:
-        problems.add("format", f'{json.dumps(data.get("format"))} is not "{FORMAT_NAME}"')
+        problems.add("format", f'{_show(data.get("format"))} is not "{FORMAT_NAME}"')
     version = data.get("version")
     if version != FORMAT_VERSION:
         problems.add(
             "version",
-            f"{json.dumps(version)} is not supported (this version reads version {FORMAT_VERSION})",
+            f"{_show(version)} is not supported (this version reads version {FORMAT_VERSION})",
         )
     name = data.get("name")
     if not (isinstance(name, str) and name.strip()):
@@ -459,13 +472,11 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
         notes = ""
     kind = data.get("kind")
     if kind is not None and kind not in KINDS:
-        problems.add("kind", f"{json.dumps(kind)} is not one of {', '.join(KINDS)}")
+        problems.add("kind", f"{_show(kind)} is not one of {', '.join(KINDS)}")
         kind = None
     yaw_source = data.get("yaw_source", "auto")
     if yaw_source not in YAW_SOURCES:
-        problems.add(
-            "yaw_source", f"{json.dumps(yaw_source)} is not one of {', '.join(YAW_SOURCES)}"
-        )
+        problems.add("yaw_source", f"{_show(yaw_source)} is not one of {', '.join(YAW_SOURCES)}")
         yaw_source = "auto"
     match = _parse_match(data.get("match"), problems)
 
@@ -528,21 +539,29 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
     )
 
 
+MAX_PROFILE_BYTES = 1 << 20  # a real profile is a few KiB
+MAX_PROFILE_DEPTH = 16  # the deepest field (a curve point) is 6 levels down
+RAW_LIMIT = 1 << 31  # calibration values are evdev raw values: signed 32-bit
+
+
 def load_profile(path: str | Path) -> Profile:
-    """Read and validate one profile file; ProfileError names the file and every bad field."""
+    """Read and validate one profile file; ProfileError names the file and every bad field.
+
+    Limits (docs/profile-format.md): a regular file (a FIFO, device or directory is refused
+    without being read), at most MAX_PROFILE_BYTES, JSON nested at most MAX_PROFILE_DEPTH deep,
+    integers of at most 20 digits, finite numbers, valid Unicode text."""
     path = Path(path)
+    where = untrusted.display_path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = untrusted.read_json_file(
+            path, max_bytes=MAX_PROFILE_BYTES, max_depth=MAX_PROFILE_DEPTH
+        )
     except OSError as exc:
-        raise ProfileError([f"{path}: (file): cannot read: {exc.strerror or exc}"]) from exc
-    except UnicodeDecodeError as exc:
-        raise ProfileError([f"{path}: (file): not UTF-8 text: {exc.reason}"]) from exc
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
         raise ProfileError(
-            [f"{path}: line {exc.lineno} column {exc.colno}: invalid JSON: {exc.msg}"]
+            [f"{where}: (file): cannot read: {untrusted.os_error_text(exc)}"]
         ) from exc
+    except untrusted.UntrustedInputError as exc:
+        raise ProfileError([f"{where}: {exc.where()}: {exc.message}"]) from exc
     return parse_profile(data, path)
 
 
