@@ -110,7 +110,7 @@ def test_bad_argument_is_one_clear_line():
     proc = bridge("--rate-cap", "0")
     _, err = proc.communicate(timeout=30)
     assert proc.returncode != 0
-    assert "--rate-cap" in err and "greater than 0" in err
+    assert "--rate-cap" in err and "from 0.1 to 1000 Hz" in err
 
 
 def test_port_in_use_is_reported():

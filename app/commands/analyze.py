@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from app.commands._arguments import positive_float
+from app.commands._arguments import fraction, seconds
 from app.core.logs.analysis import (
     DEFAULT_REST_BAND,
     DEFAULT_REST_MIN_S,
@@ -41,14 +41,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.add_argument(
         "--rest-band",
-        type=positive_float,
+        type=fraction,
         default=DEFAULT_REST_BAND,
         metavar="X",
         help=f"'at rest' = normalised value stays within ±X (default {DEFAULT_REST_BAND})",
     )
     p.add_argument(
         "--rest-min",
-        type=positive_float,
+        type=seconds,
         default=DEFAULT_REST_MIN_S,
         metavar="S",
         help=f"... for at least S seconds (default {DEFAULT_REST_MIN_S})",

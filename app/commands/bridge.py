@@ -14,7 +14,14 @@ import threading
 import time
 from pathlib import Path
 
-from app.commands._arguments import positive_float
+from app.commands._arguments import (
+    component_id,
+    mavlink_id,
+    rate_hz,
+    rate_hz_or_off,
+    seconds,
+    short_seconds,
+)
 from app.core.types import SafetyState, VehicleState
 
 PROTOCOLS = ("manual-control", "rc-override")
@@ -58,26 +65,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--engage", action="store_true", help="engage as soon as the neutral check passes"
     )
     p.add_argument("--arm", action="store_true", help="arm the vehicle once engaged")
-    p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=seconds, metavar="S", help="stop after S seconds")
     p.add_argument("--log", type=Path, metavar="DIR", help="write a CSV session log into DIR")
     p.add_argument("--send-mode", choices=SEND_MODES, default="on-change")
     p.add_argument(
         "--rate",
-        type=positive_float,
+        type=rate_hz,
         default=25.0,
         metavar="HZ",
         help="send rate in fixed mode (default 25, QGroundControl's)",
     )
     p.add_argument(
         "--rate-cap",
-        type=positive_float,
+        type=rate_hz,
         default=250.0,
         metavar="HZ",
         help="on-change: at most this many datagrams a second (default 250)",
     )
     p.add_argument(
         "--keepalive",
-        type=positive_float,
+        type=rate_hz_or_off,
         default=50.0,
         metavar="HZ",
         help="on-change: resend the latest frame at this rate (default 50)",
@@ -91,14 +98,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--stale-after",
-        type=positive_float,
+        type=short_seconds,
         default=2.0,
         metavar="S",
         help="a device silent this long while held off-centre counts as stale (failsafe when "
         "engaged; default 2)",
     )
-    p.add_argument("--system-id", type=int, default=255, help="our GCS system id (default 255)")
-    p.add_argument("--component-id", type=int, default=190, help="our component id (190)")
+    p.add_argument(
+        "--system-id", type=mavlink_id, default=255, help="our GCS system id (default 255)"
+    )
+    p.add_argument("--component-id", type=component_id, default=190, help="our component id (190)")
     p.add_argument(
         "--grab",
         action="store_true",
@@ -106,7 +115,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--connect-timeout",
-        type=positive_float,
+        type=seconds,
         default=10.0,
         metavar="S",
         help="fail when no vehicle heartbeat arrives within S seconds (default 10)",

@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from app.commands._arguments import positive_float
+from app.commands._arguments import short_seconds
 
 STEP_TIMEOUT_S = 30.0
 SETTLE_START_S = 0.3
@@ -47,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--name", help="profile name (default: the device's name)")
     p.add_argument(
         "--rest",
-        type=positive_float,
+        type=short_seconds,
         default=2.0,
         metavar="S",
         help="how long to hold still for centre and noise (default 2 s)",

@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from app.commands._arguments import seconds_or_zero
+
 DEFAULT_SIZE = (1600, 1000)
 
 
@@ -67,7 +69,7 @@ def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--quit-after",
-        type=float,
+        type=seconds_or_zero,
         metavar="SECONDS",
         help="close the window after SECONDS (with --screenshot: take it then; default 5)",
     )

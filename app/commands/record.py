@@ -13,6 +13,7 @@ import sys
 import time
 from typing import Any
 
+from app.commands._arguments import seconds
 from app.core.input import devices, evemu
 
 
@@ -29,7 +30,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("device", help="/dev/input/eventN, vendor:product, or part of the name")
     parser.add_argument("-o", "--output", required=True, help="recording file to write")
     parser.add_argument(
-        "--duration", type=float, default=None, help="stop after S seconds (default: Ctrl-C)"
+        "--duration", type=seconds, default=None, help="stop after S seconds (default: Ctrl-C)"
     )
     parser.add_argument("--input-dir", default=devices.DEFAULT_INPUT_DIR, help=argparse.SUPPRESS)
     parser.set_defaults(func=handler)

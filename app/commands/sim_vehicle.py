@@ -14,6 +14,7 @@ import threading
 import time
 from typing import Any
 
+from app.commands._arguments import mavlink_id, seconds_or_zero, short_seconds
 from app.core.link import LinkError
 from app.core.sim.vehicle import SimParams, SimVehicle
 
@@ -37,10 +38,12 @@ def register(subparsers: Any) -> None:
         help=f"where the vehicle listens (pymavlink connection string; default {DEFAULT_URL}; "
         "udpout:HOST:PORT pushes to a GCS listening there)",
     )
-    parser.add_argument("--system-id", type=int, default=1, help="vehicle system id (default 1)")
+    parser.add_argument(
+        "--system-id", type=mavlink_id, default=1, help="vehicle system id (default 1)"
+    )
     parser.add_argument(
         "--gcs-system-id",
-        type=int,
+        type=mavlink_id,
         default=255,
         help="only this system may fly it, as MAV_GCS_SYSID on ArduPilot (default 255)",
     )
@@ -49,17 +52,21 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--rc-loss",
-        type=float,
+        type=short_seconds,
         default=1.0,
         metavar="S",
         help="seconds without pilot input in the air before it lands by itself (default 1)",
     )
     parser.add_argument(
-        "--duration", type=float, default=0.0, metavar="S", help="stop after S seconds (0: run on)"
+        "--duration",
+        type=seconds_or_zero,
+        default=0.0,
+        metavar="S",
+        help="stop after S seconds (0: run on)",
     )
     parser.add_argument(
         "--status-every",
-        type=float,
+        type=seconds_or_zero,
         default=0.0,
         metavar="S",
         help="print mode, armed state and altitude every S seconds (0: quiet)",

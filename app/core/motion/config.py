@@ -8,12 +8,12 @@ Field reference: docs/motion-output.md. Reads files only when asked; no Qt, no s
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.core import untrusted
 from app.core.motion.limiter import MotionLimits
 from app.core.motion.packets import (
     BIT_DEPTHS,
@@ -130,24 +130,30 @@ class MotionConfig:
         return MotionPacketEncoder()
 
 
+MAX_CONFIG_BYTES = 1 << 20  # a real motion config is a few KiB
+MAX_CONFIG_DEPTH = 16
+
+
 def load_motion_config(path: str | Path) -> MotionConfig:
-    """Read and validate a motion config file; raises MotionConfigError listing every problem."""
+    """Read and validate a motion config file; raises MotionConfigError listing every problem.
+
+    Limits (docs/motion-output.md): a regular file of at most 1 MiB, JSON nested at most 16
+    deep, finite numbers, integers of at most 20 digits, valid Unicode text."""
     path = Path(path)
+    where = untrusted.display_path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = untrusted.read_json_file(
+            path, max_bytes=MAX_CONFIG_BYTES, max_depth=MAX_CONFIG_DEPTH
+        )
     except FileNotFoundError:
         raise MotionConfigError(
-            [f"{path}: file not found; check the --motion-config path"]
+            [f"{where}: file not found; check the --motion-config path"]
         ) from None
     except OSError as exc:
-        raise MotionConfigError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
-    except json.JSONDecodeError as exc:
-        raise MotionConfigError(
-            [f"{path}: line {exc.lineno} column {exc.colno}: invalid JSON: {exc.msg}"]
-        ) from None
-    except UnicodeDecodeError:
-        raise MotionConfigError([f"{path}: not UTF-8 text"]) from None
-    return motion_config_from_dict(data, source=str(path), base_dir=path.parent)
+        raise MotionConfigError([f"{where}: cannot read: {untrusted.os_error_text(exc)}"]) from None
+    except untrusted.UntrustedInputError as exc:
+        raise MotionConfigError([f"{where}: {exc.where()}: {exc.message}"]) from None
+    return motion_config_from_dict(data, source=where, base_dir=path.parent)
 
 
 def motion_config_from_dict(

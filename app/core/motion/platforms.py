@@ -20,13 +20,13 @@ factor) until every actuator is within its limits. Geometry is validated on load
 
 from __future__ import annotations
 
-import json
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from app.core import untrusted
 from app.core.motion.pose import DOFS, Pose, Vec3, mat_vec, pose_to_flu
 from app.core.xdg import resources_dir
 
@@ -267,17 +267,18 @@ def shipped_platforms() -> dict[str, Path]:
 def load_platform(path: str | Path) -> PlatformModel:
     """Read and validate a geometry file; raises PlatformError naming the file and field."""
     path = Path(path)
+    where = untrusted.display_path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        # The same limits as the motion config that names the file (config.py).
+        data = untrusted.read_json_file(path, max_bytes=1 << 20, max_depth=16)
     except FileNotFoundError:
-        raise PlatformError([f"{path}: file not found"]) from None
+        raise PlatformError([f"{where}: file not found"]) from None
     except OSError as exc:
-        raise PlatformError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
-    except json.JSONDecodeError as exc:
-        raise PlatformError([f"{path}: line {exc.lineno}: invalid JSON: {exc.msg}"]) from None
-    except UnicodeDecodeError:
-        raise PlatformError([f"{path}: not UTF-8 text"]) from None
-    return platform_from_dict(data, source=str(path))
+        raise PlatformError([f"{where}: cannot read: {untrusted.os_error_text(exc)}"]) from None
+    except untrusted.UntrustedInputError as exc:
+        line = f"line {exc.line}" if exc.line is not None else "(file)"
+        raise PlatformError([f"{where}: {line}: {exc.message}"]) from None
+    return platform_from_dict(data, source=where)
 
 
 def platform_from_dict(data: Any, source: str = "<platform>") -> PlatformModel:
