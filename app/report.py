@@ -18,7 +18,7 @@ import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QFont, QGuiApplication, QImage, QPainter, QPen, QPolygonF
 
-from app.core.logs.analysis import LogAnalysis, LogData
+from app.core.logs.analysis import MAX_ABS_TIME_S, LogAnalysis, LogData
 from app.core.types import ONE_SIDED_ROLES, ROLES
 
 MARGIN_LEFT = 70
@@ -139,13 +139,16 @@ def _time_axis(painter: _Painter, rect: QRectF, t0: float, t1: float) -> None:
     raw_step = span / 8
     magnitude = 10 ** math.floor(math.log10(raw_step))
     step = next(m * magnitude for m in (1, 2, 5, 10) if m * magnitude >= raw_step)
-    tick = math.ceil(t0 / step) * step
-    while tick <= t1 + 1e-9:
+    first = math.ceil(t0 / step)
+    # Ticks by index, at most a dozen: adding a tiny step to a large t0 would not advance.
+    for k in range(12):
+        tick = (first + k) * step
+        if tick > t1 + 1e-9:
+            break
         x = rect.left() + (tick - t0) / span * rect.width()
         painter.p.setPen(QPen(GRID, 1))
         painter.p.drawLine(QPointF(x, rect.top()), QPointF(x, rect.bottom()))
         painter.text(x - 12, rect.bottom() + 14, f"{tick:g}")
-        tick += step
 
 
 def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: int = 1600) -> Path:
@@ -161,6 +164,11 @@ def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: in
     ]
     if data.frames == 0:
         raise ReportError(f"{path}: nothing to draw — {data.path} has no readable frame rows")
+    t_all = np.concatenate([data.t_s, np.array([e.t_s for e in data.events], dtype=float)])
+    if not np.isfinite(t_all).all() or float(np.max(np.abs(t_all))) > MAX_ABS_TIME_S:
+        # The reader keeps times within ±MAX_ABS_TIME_S; data built elsewhere must too, as
+        # pixel positions from such times overflow what QPainter can draw.
+        raise ReportError(f"{path}: times in {data.path} are not within ±{MAX_ABS_TIME_S:g} s")
     _ensure_gui_app()
     height = (
         TITLE_HEIGHT
@@ -276,14 +284,20 @@ def _state_timeline(painter: _Painter, data: LogData, rect: QRectF, t0: float, t
     painter.text(rect.left(), rect.top() - 6, "safety state (ticks: logged events)", size=13)
     states = data.text.get("safety", [])
     span = t1 - t0
+
+    def to_x(t: float) -> float:
+        # Clipped to the plot: an event far outside the frames' time range must not become a
+        # coordinate QPainter cannot handle.
+        x = rect.left() + (t - t0) / span * rect.width()
+        return min(max(x, rect.left()), rect.right())
     if states:
         start_i = 0
         for i in range(1, len(states) + 1):
             if i < len(states) and states[i] == states[start_i]:
                 continue
-            a = rect.left() + (float(data.t_s[start_i]) - t0) / span * rect.width()
+            a = to_x(float(data.t_s[start_i]))
             end_t = float(data.t_s[i]) if i < len(states) else t1
-            b = rect.left() + (end_t - t0) / span * rect.width()
+            b = to_x(end_t)
             colour = STATE_COLOURS.get(states[start_i], GRID)
             painter.p.setPen(Qt.PenStyle.NoPen)
             painter.p.setBrush(colour)
@@ -291,7 +305,7 @@ def _state_timeline(painter: _Painter, data: LogData, rect: QRectF, t0: float, t
             start_i = i
     painter.p.setPen(QPen(TEXT, 1))
     for event in data.events:
-        x = rect.left() + (event.t_s - t0) / span * rect.width()
+        x = to_x(event.t_s)
         painter.p.drawLine(QPointF(x, rect.bottom()), QPointF(x, rect.bottom() + 6))
     painter.frame(rect)
     x = rect.left()

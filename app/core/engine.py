@@ -544,7 +544,12 @@ class CockpitCore:
     def start_log(self, directory: Path | None = None) -> Path | None:
         if self.session_log is not None and self.session_log.status().active:
             return self.session_log.status().path
-        session_log = SessionLog(Path(directory) if directory else None)
+        # A disk error while logging (ENOSPC) becomes a "log_error" event: the bridge prints it
+        # on its status output, the GUI shows it.
+        session_log = SessionLog(
+            Path(directory) if directory else None,
+            on_error=lambda message: self._emit("log_error", message),
+        )
         try:
             path = session_log.open(self.session_metadata())
         except OSError as exc:

@@ -16,7 +16,6 @@ No Qt, no blocking in read(), never writes to the log it reads.
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import math
 import time
@@ -25,13 +24,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from app.core.input.source import SourceEnded
-from app.core.logs.analysis import LogReadError, read_log
+from app.core.logs.analysis import LogReadError, SidecarError, read_log, read_sidecar
 from app.core.logs.session_log import device_from_dict
 from app.core.types import EV_ABS, EV_MSC, EV_SYN, ROLES, SYN_REPORT, DeviceInfo, InputEvent
 
 log = logging.getLogger(__name__)
 
+RAW_LIMIT = 2**31  # evdev raw values are signed 32-bit
 MSC_SCAN = 0x04  # linux/input-event-codes.h; real devices send it with button presses
 _MAX_STEPS_PER_READ = 256  # keep one read() short so the loop stays responsive in fast mode
 
@@ -155,19 +157,14 @@ class LogReplaySource:
 def _load_sidecar(csv_path: Path) -> dict[str, Any]:
     sidecar = csv_path.with_suffix(".json")
     try:
-        data = json.loads(sidecar.read_text(encoding="utf-8"))
+        return read_sidecar(csv_path)  # regular file, size and depth limits, finite numbers
     except FileNotFoundError:
         raise LogReplayError(
             f"{sidecar}: sidecar not found — replay needs the session's JSON sidecar (devices and "
             f"role sources) next to {csv_path.name}"
         ) from None
-    except OSError as exc:
-        raise LogReplayError(f"{sidecar}: cannot read: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise LogReplayError(f"{sidecar}:{exc.lineno}: not valid JSON ({exc.msg})") from None
-    if not isinstance(data, dict):
-        raise LogReplayError(f"{sidecar}: expected a JSON object at the top")
-    return data
+    except SidecarError as exc:
+        raise LogReplayError(str(exc)) from None
 
 
 def _role_sources(data: Mapping[str, Any], sidecar: Path) -> dict[str, tuple[str, int]]:
@@ -277,6 +274,19 @@ def open_log_sources(
         log.warning("replay: %s", warning)
     rows: list[tuple[int, int, dict[str, int]]] = []
     raw_columns = {role: data.column(f"{role}_raw") for role in role_sources}
+    for role, column in raw_columns.items():
+        # evdev values are signed 32-bit; a larger logged value cannot have come from a device.
+        bad = np.abs(column) > RAW_LIMIT
+        if bad.any():
+            first = int(np.argmax(bad))
+            log.warning(
+                "replay: %s:%d: %s_raw: %d value(s) beyond the 32-bit raw range read as empty",
+                csv_path,
+                data.lines[first],
+                role,
+                int(bad.sum()),
+            )
+            column[bad] = np.nan
     seq = data.seq
     order = sorted(
         range(data.frames),

@@ -1,10 +1,15 @@
 """Read and analyse a CSV session log: timing, latency, jitter at rest, safety events.
 
 `read_log` parses what it can and collects one warning per bad line ("FILE:LINE: what is
-wrong"); it raises `LogReadError` only when nothing at all could be read (missing file, no
-header). `analyze` turns the parsed columns into the numbers `motion-cockpit analyze` prints.
-The format is the one `app.core.logs.session_log` writes (docs/log-format.md); columns are looked up
-by name, so extra or reordered columns are fine.
+wrong"); it raises `LogReadError` only when nothing at all could be read (missing file, not a
+regular file, too large, no header).
+Limits (docs/log-format.md): a regular file (never a FIFO or /dev/zero) of at most 4 GiB, lines
+of at most 64 KiB (a longer one is skipped with a warning, read in bounded pieces), `t_s` within
+±1e9 s (rows outside are skipped), numeric cells finite and within ±1e15 (others count as empty,
+with a warning), a sidecar of at most 16 MiB read as `app.core.untrusted` JSON. Linear time.
+`analyze` turns the parsed columns into the numbers `motion-cockpit analyze` prints. The format
+is the one `app.core.logs.session_log` writes (docs/log-format.md); columns are looked up by
+name, so extra or reordered columns are fine.
 
 Offline only: never used on the control path; no Qt here (the PNG report is `app.report`).
 """
@@ -12,14 +17,15 @@ Offline only: never used on the control path; no Qt here (the PNG report is `app
 from __future__ import annotations
 
 import csv
-import json
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
+from app.core import untrusted
 from app.core.logs.session_log import EVENT_ROW, FRAME_ROW, latency_summary
 from app.core.types import CENTRED_ROLES, ROLES
 
@@ -43,10 +49,20 @@ NUMERIC_COLUMNS: tuple[str, ...] = (
 TEXT_COLUMNS: tuple[str, ...] = ("safety", "outcome", "protocol", "veh_mode")
 REQUIRED_COLUMNS: tuple[str, ...] = ("t_s", "row")
 _MAX_WARNINGS = 200  # beyond this, count them instead of listing each
+MAX_LOG_BYTES = 4 << 30
+MAX_LINE_CHARS = 64 << 10  # a session log row is well under 1 KiB
+MAX_ABS_TIME_S = 1e9  # ~31 years: any real session time, and float-exact to the microsecond
+MAX_ABS_CELL = 1e15  # raw counts, µs, degrees, metres: all far below; beyond, arithmetic breaks
+MAX_SIDECAR_BYTES = 16 << 20
+MAX_SIDECAR_DEPTH = 32
 
 
 class LogReadError(Exception):
     """Nothing could be read from the log. The message names the file and the problem."""
+
+
+class SidecarError(LogReadError):
+    """The sidecar could not be read (a warning for analysis; fatal for replay)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,7 +149,11 @@ class LogAnalysis:
     warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict (what `analyze --json` prints)."""
+        """Plain JSON-ready dict (what `analyze --json` prints); a number that is not finite
+        becomes null, so the JSON is always valid."""
+        return _finite_or_null(self._dict())
+
+    def _dict(self) -> dict[str, Any]:
         return {
             "path": str(self.path),
             "frames": self.frames,
@@ -158,6 +178,18 @@ class LogAnalysis:
         }
 
 
+def _finite_or_null(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_null(v) for v in value]
+    if isinstance(value, np.generic):
+        return _finite_or_null(value.item())
+    return value
+
+
 # ---------------------------------------------------------------------- reading
 def _split(line: str) -> list[str]:
     # The writer never quotes numeric fields; only text cells with commas need the csv module.
@@ -168,17 +200,59 @@ def _split(line: str) -> list[str]:
 
 def read_log(path: Path) -> LogData:
     """Parse a session log; bad rows become warnings naming their line. Raises LogReadError when
-    the file is missing, unreadable, empty, or has no header."""
+    the file is missing, unreadable, not a regular file, too large, empty, or has no header."""
     path = Path(path)
+    where = untrusted.display_path(path)
     try:
-        with open(path, encoding="utf-8", errors="replace", newline="") as handle:
-            return _parse(path, handle)
+        fd = untrusted.open_regular(path, MAX_LOG_BYTES)
     except FileNotFoundError:
-        raise LogReadError(f"{path}: no such file — give the path of a session-*.csv") from None
+        raise LogReadError(f"{where}: no such file — give the path of a session-*.csv") from None
     except IsADirectoryError:
-        raise LogReadError(f"{path}: is a directory — give the path of a session-*.csv") from None
+        raise LogReadError(f"{where}: is a directory — give the path of a session-*.csv") from None
     except OSError as exc:
-        raise LogReadError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        raise LogReadError(f"{where}: cannot read: {untrusted.os_error_text(exc)}") from None
+    except untrusted.UntrustedInputError as exc:
+        raise LogReadError(f"{where}: {exc.message} — give the path of a session-*.csv") from None
+    try:
+        with open(fd, encoding="utf-8", errors="replace", newline="") as handle:
+            return _parse(path, handle)
+    except OSError as exc:
+        raise LogReadError(f"{where}: cannot read: {untrusted.os_error_text(exc)}") from None
+
+
+def _lines(handle: TextIO, warn: Callable[[str], None], where: str) -> Iterator[tuple[int, str]]:
+    """(line number, line) with lines longer than MAX_LINE_CHARS skipped (and named): read in
+    bounded pieces, so a 100 MB line without a newline costs neither memory nor quadratic time."""
+    line_no = 0
+    while True:
+        line = handle.readline(MAX_LINE_CHARS + 1)
+        if not line:
+            return
+        line_no += 1
+        if len(line) > MAX_LINE_CHARS and not line.endswith("\n"):
+            length = len(line)
+            while line and not line.endswith("\n"):
+                line = handle.readline(MAX_LINE_CHARS)
+                length += len(line)
+            warn(
+                f"{where}:{line_no}: line of {length} characters, longer than "
+                f"{MAX_LINE_CHARS}; skipped"
+            )
+            continue
+        yield line_no, line
+
+
+def _cell(text: str) -> float:
+    """A numeric cell: NaN when empty; ValueError when not a number; OverflowError when not
+    finite or beyond ±MAX_ABS_CELL."""
+    if not text:
+        return math.nan
+    value = float(text)
+    if math.isnan(value):
+        return math.nan
+    if not -MAX_ABS_CELL <= value <= MAX_ABS_CELL:
+        raise OverflowError(text)
+    return value
 
 
 def _parse(path: Path, handle: TextIO) -> LogData:
@@ -201,7 +275,8 @@ def _parse(path: Path, handle: TextIO) -> LogData:
     lines: list[int] = []
     events: list[LogEvent] = []
     line_no = 0
-    for line_no, line in enumerate(handle, start=1):
+    where = untrusted.display_path(path)
+    for line_no, line in _lines(handle, warn, where):
         line = line.rstrip("\r\n")
         if not line.strip():
             continue
@@ -238,8 +313,11 @@ def _parse(path: Path, handle: TextIO) -> LogData:
         except ValueError:
             warn(f"{path}:{line_no}: t_s: {fields[index['t_s']]!r} is not a number; skipped")
             continue
-        if not math.isfinite(t_s):
-            warn(f"{path}:{line_no}: t_s: {t_s} is not a finite time; skipped")
+        if not -MAX_ABS_TIME_S <= t_s <= MAX_ABS_TIME_S:  # also NaN and ±inf
+            warn(
+                f"{path}:{line_no}: t_s: {_short(fields[index['t_s']])} is not a time within "
+                f"±{MAX_ABS_TIME_S:g} s; skipped"
+            )
             continue
         if kind == EVENT_ROW:
             events.append(
@@ -260,13 +338,16 @@ def _parse(path: Path, handle: TextIO) -> LogData:
             if name not in index:
                 continue
             cell = fields[index[name]]
-            if not cell:
-                parsed[name] = math.nan
-                continue
             try:
-                parsed[name] = float(cell)
+                parsed[name] = _cell(cell)
+            except OverflowError:
+                parsed[name] = math.nan
+                warn(
+                    f"{path}:{line_no}: {name}: {_short(cell)} is not a finite number within "
+                    f"±{MAX_ABS_CELL:g}; read as empty"
+                )
             except ValueError:
-                bad = f"{path}:{line_no}: {name}: {cell!r} is not a number; row skipped"
+                bad = f"{path}:{line_no}: {name}: {_short(cell)!r} is not a number; row skipped"
                 break
         if bad is not None:
             warn(bad)
@@ -299,24 +380,41 @@ def _parse(path: Path, handle: TextIO) -> LogData:
     )
 
 
-def _read_sidecar(csv_path: Path, warnings: list[str]) -> dict[str, Any] | None:
+def _short(text: str) -> str:
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def read_sidecar(csv_path: Path) -> dict[str, Any]:
+    """The log's JSON sidecar as a dict, within the limits; raises FileNotFoundError when there
+    is none and SidecarError (naming the file) when it cannot be read or is not a JSON object."""
     sidecar = csv_path.with_suffix(".json")
+    where = untrusted.display_path(sidecar)
     try:
-        text = sidecar.read_text(encoding="utf-8")
+        data = untrusted.read_json_file(
+            sidecar, max_bytes=MAX_SIDECAR_BYTES, max_depth=MAX_SIDECAR_DEPTH
+        )
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise SidecarError(f"{where}: cannot read: {untrusted.os_error_text(exc)}") from None
+    except untrusted.UntrustedInputError as exc:
+        position = f":{exc.line}" if exc.line is not None else ""
+        what = exc.message.removeprefix("invalid JSON: ")
+        what = f"sidecar is not valid JSON ({what})" if what != exc.message else f"sidecar: {what}"
+        raise SidecarError(f"{where}{position}: {what}") from None
+    if not isinstance(data, dict):
+        raise SidecarError(f"{where}: not a JSON object")
+    return data
+
+
+def _read_sidecar(csv_path: Path, warnings: list[str]) -> dict[str, Any] | None:
+    try:
+        return read_sidecar(csv_path)
     except FileNotFoundError:
         return None
-    except OSError as exc:
-        warnings.append(f"{sidecar}: cannot read sidecar: {exc.strerror or exc}")
+    except SidecarError as exc:
+        warnings.append(f"{exc}; sidecar ignored")
         return None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        warnings.append(f"{sidecar}:{exc.lineno}: sidecar is not valid JSON ({exc.msg}); ignored")
-        return None
-    if not isinstance(data, dict):
-        warnings.append(f"{sidecar}: sidecar is not a JSON object; ignored")
-        return None
-    return data
 
 
 # ---------------------------------------------------------------------- analysis
@@ -469,12 +567,16 @@ def analyze(
         failsafes=sum(1 for t in transitions if t.after == "FAILSAFE"),
         events=list(data.events),
         rows_dropped=dropped if isinstance(dropped, int) else None,
-        started_utc=sidecar.get("started_utc") if isinstance(sidecar, dict) else None,
-        app_version=sidecar.get("app_version") if isinstance(sidecar, dict) else None,
+        started_utc=_text_or_none(sidecar.get("started_utc")),
+        app_version=_text_or_none(sidecar.get("app_version")),
         rest_band=rest_band,
         rest_min_s=rest_min_s,
         warnings=list(data.warnings),
     )
+
+
+def _text_or_none(value: Any) -> str | None:
+    return value[:100] if isinstance(value, str) else None
 
 
 def analyze_file(

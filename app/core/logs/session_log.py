@@ -4,7 +4,12 @@
 puts a tuple of immutable values into a bounded queue and returns; formatting, disk writes and
 flushes happen on the writer thread. When the queue is full, rows are dropped and counted, never
 waited for. A disk error (ENOSPC, EIO, a vanished directory) stops the log with a clear message in
-`status().error`; control keeps running. The format is documented in docs/log-format.md.
+`status().error` and through `on_error` (the engine turns it into a "log_error" event that the
+bridge prints and the GUI shows); control keeps running. Rows are written whole: a write that
+ends mid-row is cut back to the last whole row, and the sidecar's summary says
+`"stopped": "disk full at row N"`. A small reserve file beside the log is held while logging and
+removed just before the final sidecar is written, so that summary fits even on a full disk.
+The format is documented in docs/log-format.md.
 
 This module must never block the caller of `write_frame` / `note_event`, never import Qt, and
 never raise from the control path.
@@ -12,11 +17,13 @@ never raise from the control path.
 
 from __future__ import annotations
 
+import bisect
 import csv
 import dataclasses
 import enum
 import errno
 import io
+import itertools
 import json
 import math
 import os
@@ -82,12 +89,23 @@ _STOP = object()  # queue sentinel: the writer thread drains up to it and exits
 _MAX_BATCH_ROWS = 256  # rows formatted per GIL hold before the writer yields (see _run)
 _MAX_PENDING_ROWS = 2048  # write early rather than buffer more than this between flushes
 _MAX_SIDECAR_EVENTS = 1000
+_INT_LIMIT = 2**31  # evdev codes and values are 32-bit
+SIDECAR_RESERVE_BYTES = 64 << 10  # room for the final sidecar (events are capped at 1000)
 
 Opener = Callable[[Path], BinaryIO]
 
 
 class SessionLogError(OSError):
     """The log could not be started (directory or file not writable). The message says why."""
+
+
+class _PartialWrite(OSError):
+    """A write failed after `written` bytes of the batch reached the file."""
+
+    def __init__(self, cause: OSError, written: int) -> None:
+        super().__init__(cause.errno, cause.strerror)
+        self.cause = cause
+        self.written = written
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,11 +188,26 @@ def device_from_dict(data: Mapping[str, Any], where: str) -> tuple[str, DeviceIn
         if key not in mapping:
             raise ValueError(f"{ctx}: field '{key}' is missing")
         value = mapping[key]
-        if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
-            raise ValueError(f"{ctx}: {key}: expected an integer, got {value!r}")
+        if kind is int:
+            return whole(mapping, key, None, ctx)
         if kind is str and not isinstance(value, str):
-            raise ValueError(f"{ctx}: {key}: expected a string, got {value!r}")
+            raise ValueError(f"{ctx}: {key}: expected a string, got {_shown(value)}")
         return value
+
+    def whole(mapping: Mapping[str, Any], key: str, default: int | None, ctx: str) -> int:
+        # Integers only, within the 32-bit range evdev uses: a sidecar is user-editable text.
+        value = mapping.get(key, default)
+        if value is None:
+            value = default if default is not None else 0
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{ctx}: {key}: expected an integer, got {_shown(value)}")
+        if not -_INT_LIMIT <= value < _INT_LIMIT:
+            raise ValueError(f"{ctx}: {key}: {value} is outside the 32-bit range")
+        return value
+
+    def text(mapping: Mapping[str, Any], key: str, default: str) -> str:
+        value = mapping.get(key, default)
+        return value if isinstance(value, str) else default
 
     if not isinstance(data, Mapping):
         raise ValueError(f"{where}: expected an object, got {type(data).__name__}")
@@ -186,19 +219,21 @@ def device_from_dict(data: Mapping[str, Any], where: str) -> tuple[str, DeviceIn
             vendor, product = int(vendor_text, 16), int(product_text, 16)
         except ValueError:
             raise ValueError(
-                f"{where}: usb_id: expected 'vvvv:pppp' in hex, got {usb_id!r}"
+                f"{where}: usb_id: expected 'vvvv:pppp' in hex, got {_shown(usb_id)}"
             ) from None
+        if not (0 <= vendor <= 0xFFFF and 0 <= product <= 0xFFFF):
+            raise ValueError(f"{where}: usb_id: expected 'vvvv:pppp' in hex, got {_shown(usb_id)}")
     else:
-        vendor = int(data.get("vendor", 0) or 0)
-        product = int(data.get("product", 0) or 0)
+        vendor = whole(data, "vendor", 0, where)
+        product = whole(data, "product", 0, where)
     identity = DeviceIdentity(
-        name=str(data.get("name", device_id)),
+        name=text(data, "name", device_id),
         vendor=vendor,
         product=product,
-        bustype=int(data.get("bustype", 0x03) or 0),
-        version=int(data.get("version", 0) or 0),
-        phys=str(data.get("phys", "") or ""),
-        uniq=str(data.get("uniq", "") or ""),
+        bustype=whole(data, "bustype", 0x03, where),
+        version=whole(data, "version", 0, where),
+        phys=text(data, "phys", ""),
+        uniq=text(data, "uniq", ""),
     )
     axes: dict[int, AxisInfo] = {}
     raw_axes = data.get("axes", [])
@@ -209,31 +244,40 @@ def device_from_dict(data: Mapping[str, Any], where: str) -> tuple[str, DeviceIn
         if not isinstance(axis, Mapping):
             raise ValueError(f"{ctx}: expected an object")
         code = need(axis, "code", int, ctx)
+        if not 0 <= code <= 0x3F:
+            raise ValueError(f"{ctx}: code: {code} is not an absolute axis code (0..63)")
         lo = need(axis, "min", int, ctx)
         hi = need(axis, "max", int, ctx)
         if hi <= lo:
             raise ValueError(f"{ctx}: min {lo} must be below max {hi}")
         axes[code] = AxisInfo(
             code=code,
-            name=str(axis.get("name", f"0x{code:02x}")),
+            name=text(axis, "name", f"0x{code:02x}"),
             min=lo,
             max=hi,
-            fuzz=int(axis.get("fuzz", 0) or 0),
-            flat=int(axis.get("flat", 0) or 0),
-            resolution=int(axis.get("resolution", 0) or 0),
-            value=int(axis.get("value", lo) if axis.get("value") is not None else lo),
+            fuzz=whole(axis, "fuzz", 0, ctx),
+            flat=whole(axis, "flat", 0, ctx),
+            resolution=whole(axis, "resolution", 0, ctx),
+            value=whole(axis, "value", lo, ctx),
         )
     try:
         kind = DeviceKind(data.get("kind", DeviceKind.OTHER.value))
-    except ValueError:
+    except (ValueError, TypeError):
         kind = DeviceKind.OTHER
     buttons = data.get("buttons", [])
-    if not isinstance(buttons, list) or not all(isinstance(b, int) for b in buttons):
-        raise ValueError(f"{where}: buttons: expected a list of key codes")
-    path = str(data.get("path", device_id))
+    if not isinstance(buttons, list) or not all(
+        isinstance(b, int) and not isinstance(b, bool) and 0 <= b <= 0x2FF for b in buttons
+    ):
+        raise ValueError(f"{where}: buttons: expected a list of key codes (0..0x2ff)")
+    path = text(data, "path", device_id)
     return device_id, DeviceInfo(
         path=path, identity=identity, axes=axes, buttons=tuple(buttons), kind=kind
     )
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _jsonable(obj: Any) -> Any:
@@ -287,6 +331,7 @@ class SessionLog:
         flush_interval_s: float = 0.5,
         opener: Opener | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
+        on_error: Callable[[str], None] | None = None,
     ) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size must be at least 1, got {queue_size}")
@@ -297,6 +342,10 @@ class SessionLog:
         self._flush_interval_s = flush_interval_s
         self._opener = opener or _default_opener
         self._clock = clock
+        self._on_error = on_error
+        self._bytes_written = 0  # bytes of whole rows (and the header) in the CSV
+        self._stopped: str | None = None  # "disk full at row N" when logging stopped early
+        self._reserve_path: Path | None = None
         self._accepting = False  # read without a lock on the control path (a bool is atomic)
         self._drop_lock = threading.Lock()
         self._dropped = 0
@@ -362,6 +411,7 @@ class SessionLog:
         self._sidecar_path = candidate.with_suffix(".json")
         try:
             self._write_all(header)
+            self._bytes_written = len(header)
         except OSError as exc:
             self._close_file()
             self._fail_open(
@@ -389,6 +439,7 @@ class SessionLog:
                 else f"{self._sidecar_path}: {exc}"
             )
             self._fail_open(f"session log not started: {detail}")
+        self._make_reserve(candidate)
         self._accepting = True
         self._thread = threading.Thread(target=self._run, name="session-log-writer", daemon=True)
         self._thread.start()
@@ -419,12 +470,24 @@ class SessionLog:
             except (OSError, AttributeError, io.UnsupportedOperation, ValueError):
                 pass  # fsync is best effort (pipes, test files); data was already written
             self._close_file()
+        self._drop_reserve()  # its space is for the sidecar below
         if self._sidecar_path is None:
             return
         self._metadata["summary"] = self._summary(summary)
         try:
             self._write_sidecar()
-        except (OSError, TypeError, ValueError) as exc:
+        except OSError as exc:
+            if exc.errno != errno.ENOSPC:
+                self._set_error(f"session log summary not written: {self._sidecar_path}: {exc}")
+                return
+            # Still no room: the event list is the only part that can be long; drop it.
+            self._metadata["summary"]["events"] = []
+            self._metadata["summary"]["events_dropped_for_space"] = True
+            try:
+                self._write_sidecar()
+            except OSError as exc2:
+                self._set_error(f"session log summary not written: {self._sidecar_path}: {exc2}")
+        except (TypeError, ValueError) as exc:
             self._set_error(f"session log summary not written: {self._sidecar_path}: {exc}")
 
     def status(self) -> LogStatus:
@@ -508,25 +571,89 @@ class SessionLog:
 
     def _flush_rows(self, rows: list[list[str]]) -> bool:
         buffer = io.StringIO()
-        csv.writer(buffer, lineterminator="\n").writerows(rows)
+        writer = csv.writer(buffer, lineterminator="\n")
+        pieces: list[bytes] = []
+        for row in rows:  # one piece per row, so a failed write can be cut back to a whole row
+            buffer.seek(0)
+            buffer.truncate()
+            writer.writerow(row)
+            pieces.append(buffer.getvalue().encode("utf-8"))
+        ends = list(itertools.accumulate(map(len, pieces)))  # each row's end within the batch
+        data = b"".join(pieces)
         try:
-            self._write_all(buffer.getvalue().encode("utf-8"))
+            self._write_all(data)
         except OSError as exc:
+            written = exc.written if isinstance(exc, _PartialWrite) else 0
+            cause = exc.cause if isinstance(exc, _PartialWrite) else exc
+            whole = bisect.bisect_right(ends, written)  # rows that reached the file whole
+            boundary = ends[whole - 1] if whole else 0
+            self._count_written(rows[:whole])
+            self._bytes_written += boundary
+            if written > boundary:
+                self._truncate_partial_row()
             self._accepting = False
-            lost = len(rows) + self._discard_queue()
+            lost = len(rows) - whole + self._discard_queue()
             with self._drop_lock:
                 self._dropped += lost
             assert self._path is not None
+            if cause.errno == errno.ENOSPC:
+                self._stopped = f"disk full at row {self._written}"
+            else:
+                self._stopped = f"write error at row {self._written}: {cause.strerror or cause}"
             self._set_error(
-                f"session log stopped: {_describe_os_error(exc, 'writing', self._path)}"
-                " — free space and start a new log; control continues"
+                f"session log stopped: {_describe_os_error(cause, 'writing', self._path)} at row "
+                f"{self._written} — free space and start a new log; control continues"
             )
             self._close_file()
+            if self._on_error is not None and self._error is not None:
+                try:
+                    self._on_error(self._error)
+                except Exception:  # a listener's fault must not kill the writer's cleanup
+                    pass
             return False
+        self._count_written(rows)
+        self._bytes_written += len(data)
+        return True
+
+    def _count_written(self, rows: list[list[str]]) -> None:
         frames = sum(1 for row in rows if row[2] == FRAME_ROW)
         self._written += frames
         self._event_rows += len(rows) - frames
-        return True
+
+    def _truncate_partial_row(self) -> None:
+        # Cut the file back to the last whole row, so readers never see half a row. Truncating
+        # frees space, so it works on a full disk; a file object without truncate (a pipe, a
+        # test fake) keeps what it has.
+        truncate = getattr(self._file, "truncate", None)
+        if truncate is None:
+            return
+        try:
+            truncate(self._bytes_written)
+        except (OSError, ValueError, io.UnsupportedOperation):
+            pass
+
+    def _make_reserve(self, csv_path: Path) -> None:
+        path = csv_path.with_name(f".{csv_path.name}.reserve")
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        except OSError:
+            return  # no reserve: the summary may then not fit on a full disk, nothing worse
+        try:
+            os.write(fd, bytes(SIDECAR_RESERVE_BYTES))
+        except OSError:
+            os.close(fd)
+            path.unlink(missing_ok=True)
+            return
+        os.close(fd)
+        self._reserve_path = path
+
+    def _drop_reserve(self) -> None:
+        path, self._reserve_path = self._reserve_path, None
+        if path is not None:
+            try:
+                path.unlink(missing_ok=True)
+            except OSError:
+                pass
 
     def _discard_queue(self) -> int:
         lost = 0
@@ -539,14 +666,22 @@ class SessionLog:
                 lost += 1
 
     def _write_all(self, data: bytes) -> None:
+        """Write all of `data`; on failure raise _PartialWrite saying how much got written."""
         assert self._file is not None
         view = memoryview(data)
-        while view:
-            n = self._file.write(view)
-            if n is None:  # non-blocking raw file with nothing written; treat as a stall
-                raise OSError(errno.EAGAIN, "write would block")
-            view = view[n:]
-        self._file.flush()
+        written = 0
+        try:
+            while view:
+                n = self._file.write(view)
+                if n is None:  # non-blocking raw file with nothing written; treat as a stall
+                    raise OSError(errno.EAGAIN, "write would block")
+                view = view[n:]
+                written += n
+            self._file.flush()
+        except _PartialWrite:
+            raise
+        except OSError as exc:
+            raise _PartialWrite(exc, written) from exc
 
     def _format(self, item: tuple[Any, ...]) -> list[str]:
         if item[0] == EVENT_ROW:
@@ -639,6 +774,7 @@ class SessionLog:
             "events": list(self._events),
             "ended_utc": _utc_text(datetime.now(UTC)),
             "error": self._error,
+            "stopped": self._stopped,
         }
         if extra:
             summary.update(extra)
@@ -648,9 +784,13 @@ class SessionLog:
         assert self._sidecar_path is not None
         text = json.dumps(self._metadata, indent=2, default=_jsonable)
         tmp = self._sidecar_path.with_name(self._sidecar_path.name + ".tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
-        os.replace(tmp, self._sidecar_path)
+        try:
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+            os.replace(tmp, self._sidecar_path)
+        except OSError:
+            tmp.unlink(missing_ok=True)  # never leave a half sidecar behind
+            raise
 
     def _close_file(self) -> None:
         file, self._file = self._file, None
