@@ -5,6 +5,12 @@ Stored as JSON in `app.core.xdg.config_dir() / "settings.json"`, written atomica
 the same directory, fsync, rename) so a crash never leaves half a file. This module never
 imports Qt and never raises on a bad file: it reports what was wrong and falls back to defaults,
 because a broken settings file must not stop the pilot from starting the cockpit.
+
+Limits (the same rules as every user file, `app.core.untrusted`): a regular file (a FIFO or a
+device is refused unread), at most 256 KiB, JSON nested at most 8 deep, finite numbers, integers
+of at most 20 digits, valid Unicode. A file that cannot be read as a settings object is named
+once and kept byte-identical: `save_settings` refuses to replace it (SettingsError) until it is
+fixed or removed, so a hand edit with one typo is never silently replaced by defaults.
 """
 
 from __future__ import annotations
@@ -16,10 +22,12 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from app.core import xdg
+from app.core import untrusted, xdg
 from app.core.motion.sinks import SinkError, parse_sink_spec
 
 SETTINGS_FILE = "settings.json"
+MAX_SETTINGS_BYTES = 256 << 10
+MAX_SETTINGS_DEPTH = 8
 SIM_VEHICLE = ""  # empty connection string = the built-in simulated vehicle on loopback
 PROTOCOLS: tuple[str, ...] = ("manual-control", "rc-override")
 SEND_MODES: tuple[str, ...] = ("on-change", "fixed")
@@ -59,10 +67,11 @@ class GuiSettings:
         if self.motion_out.strip():
             try:
                 parse_sink_spec(self.motion_out)
-            except SinkError as exc:
+            except (SinkError, ValueError) as exc:
                 found.append(f"motion_out: {exc}")
         config_path = self.motion_config_path()
-        if config_path is not None and not config_path.is_file():
+        # is_regular_file never raises (a 300-character name is ENAMETOOLONG for stat).
+        if config_path is not None and not untrusted.is_regular_file(config_path):
             found.append(
                 f"motion_config: {self.motion_config} is not a file; give a motion "
                 "configuration JSON (see docs/motion-output.md) or leave it empty for the "
@@ -74,6 +83,11 @@ class GuiSettings:
         """The motion config file as a path (`~` expanded); None = the shipped default rig."""
         text = self.motion_config.strip()
         return Path(text).expanduser() if text else None
+
+
+class SettingsError(OSError):
+    """Settings not saved: the existing file is not a settings file and is kept; the message
+    names it and says what to do."""
 
 
 def settings_path() -> Path:
@@ -88,21 +102,11 @@ def load_settings(path: Path | None = None) -> tuple[GuiSettings, list[str]]:
     `problems` as 'FILE: FIELD: what is wrong'."""
     path = settings_path() if path is None else path
     defaults = GuiSettings()
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    data, problem = _read(path)
+    if problem is not None:
+        return defaults, [problem]
+    if data is None:
         return defaults, []
-    except OSError as exc:
-        return defaults, [f"{path}: cannot read ({exc.strerror}); using defaults"]
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        return defaults, [
-            f"{path}: not valid JSON (line {exc.lineno}: {exc.msg}); using defaults — "
-            "fix or delete the file"
-        ]
-    if not isinstance(data, dict):
-        return defaults, [f"{path}: expected a JSON object; using defaults"]
     problems: list[str] = []
     values: dict[str, Any] = {}
     for f in fields(GuiSettings):
@@ -131,9 +135,40 @@ def load_settings(path: Path | None = None) -> tuple[GuiSettings, list[str]]:
     return settings, problems
 
 
+def _read(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """(the settings object, None), (None, None) when there is no file, or (None, problem)."""
+    where = untrusted.display_path(path)
+    try:
+        data = untrusted.read_json_file(
+            path, max_bytes=MAX_SETTINGS_BYTES, max_depth=MAX_SETTINGS_DEPTH
+        )
+    except FileNotFoundError:
+        return None, None
+    except OSError as exc:
+        return None, f"{where}: cannot read ({untrusted.os_error_text(exc)}); using defaults"
+    except untrusted.UntrustedInputError as exc:
+        what = exc.message.removeprefix("invalid JSON: ")
+        if what != exc.message:
+            what = f"not valid JSON ({exc.where('file')}: {what})"
+        return None, (
+            f"{where}: {what}; using defaults — fix or delete the file (it is kept as it is)"
+        )
+    if not isinstance(data, dict):
+        return None, f"{where}: expected a JSON object; using defaults (the file is kept as it is)"
+    return data, None
+
+
 def save_settings(settings: GuiSettings, path: Path | None = None) -> Path:
-    """Write the settings atomically; raises OSError (with the path in it) when it cannot."""
+    """Write the settings atomically; raises OSError (with the path in it) when it cannot, and
+    SettingsError (an OSError) rather than replace an existing file that is not a settings file."""
     path = settings_path() if path is None else path
+    if os.path.lexists(path):
+        _, problem = _read(path)
+        if problem is not None:
+            raise SettingsError(
+                f"{untrusted.display_path(path)}: not saved: the existing file is not a valid "
+                "settings file and is kept; fix or delete it"
+            )
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(asdict(settings), indent=2, sort_keys=True) + "\n"
     fd, tmp_name = tempfile.mkstemp(prefix=".settings-", suffix=".tmp", dir=path.parent)

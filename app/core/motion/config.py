@@ -178,12 +178,14 @@ def motion_config_from_dict(
     platform = _platform(data.get("platform", DEFAULT_PLATFORM), source, base_dir, problems)
 
     preset = data.get("preset", "moderate")
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:
         bad("preset", f"must be one of {', '.join(PRESET_NAMES)}, got {preset!r}")
         preset = "moderate"
 
     def number(key: str, default: float, lo: float, hi: float, where: str = "") -> float:
         container = data if not where else data.get(where, {})
+        if not isinstance(container, dict):
+            return default  # the section itself is reported as not an object
         v = container.get(key, default)
         name = f"{where}.{key}" if where else key
         if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
@@ -284,12 +286,12 @@ def _output(
     bits = value.get("bits", 8)
     number_format = value.get("number_format", "decimal")
     byte_order = value.get("byte_order", "big")
-    if bits not in BIT_DEPTHS or isinstance(bits, bool):
+    if not isinstance(bits, int) or isinstance(bits, bool) or bits not in BIT_DEPTHS:
         problems.append(
             f"{where}.bits: must be one of {', '.join(map(str, BIT_DEPTHS))}, got {bits!r}"
         )
         return fmt, None
-    if number_format not in NUMBER_FORMATS:
+    if not isinstance(number_format, str) or number_format not in NUMBER_FORMATS:
         problems.append(
             f"{where}.number_format: must be one of {', '.join(NUMBER_FORMATS)}, "
             f"got {number_format!r}"
@@ -360,7 +362,7 @@ def _washout_overrides(
                     f"{where}.{axis}.{key}: unknown field (known: {', '.join(allowed)})"
                 )
                 continue
-            if not isinstance(v, int | float) or isinstance(v, bool):
+            if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
                 problems.append(f"{where}.{axis}.{key}: must be a number, got {v!r}")
                 continue
             if key in _TILT_DEG_FIELDS:
