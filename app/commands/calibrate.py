@@ -13,6 +13,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from app.commands._arguments import short_seconds
@@ -111,9 +112,9 @@ def run(args: argparse.Namespace) -> int:
         steps_for,
     )
     from app.core.processing.profiles import (
+        MatchRule,
         ProfileError,
         ProfileStore,
-        profile_filename,
         save_profile,
     )
 
@@ -182,8 +183,17 @@ def run(args: argparse.Namespace) -> int:
         for problem in capture.problems():
             print(f"   warning: {problem}")
         profile = capture.build_profile(base, name=args.name or None)
-        path = args.output or xdg.user_profiles_dir() / profile_filename(profile.name)
-        saved = save_profile(profile, path)
+        if ident.usb_id not in profile.match.usb:
+            # Saved for this vendor:product (as the wizard does): the id match comes first.
+            profile = replace(
+                profile,
+                match=MatchRule(usb=(ident.usb_id, *profile.match.usb), names=profile.match.names),
+            )
+        if args.output:
+            saved = save_profile(profile, args.output)
+        else:
+            # The device's one user file, shared with the wizard and the Tuning tab.
+            saved = store.save_user_profile(profile)
     except EOFError:
         print("calibrate: input closed before the end; nothing saved", file=sys.stderr)
         return 1

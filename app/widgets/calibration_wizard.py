@@ -454,7 +454,14 @@ class SavePage(QWizardPage):
     def _show_target(self, *_: object) -> None:
         s = self._session
         usb = s.info.identity.usb_id if s.info is not None else ""
-        path = self._profiles_dir() / profile_filename(self.name.text().strip())
+        name = self.name.text().strip()
+        store = getattr(s.core, "profiles", None)
+        if store is not None and name and s.capture is not None and s.info is not None:
+            # The device's one user file (the store decides: the wizard, Tuning and
+            # `calibrate` all save there), not a second file named after this name.
+            path = store.user_path_for(s.profile(name))
+        else:
+            path = self._profiles_dir() / profile_filename(name)
         self.target.setText(f"{path}  (matches USB {usb})")
         self.completeChanged.emit()
 
@@ -466,7 +473,7 @@ class SavePage(QWizardPage):
         name = self.name.text().strip()
         profile = s.profile(name)
         try:
-            path = s.core.profiles.save_user(profile, profile_filename(name))
+            path = s.core.profiles.save_user_profile(profile)
         except ProfileError as exc:
             self.error.setText("\n".join(exc.problems))
             return False

@@ -46,7 +46,6 @@ from app.core.processing.profiles import (
     ProfileError,
     axis_name,
     parse_profile,
-    profile_filename,
     profile_to_dict,
 )
 from app.core.types import ROLE_UNUSED, DeviceInfo
@@ -184,7 +183,13 @@ class TuningPanel(QWidget):
 
     # ------------------------------------------------------------------ data in
     def set_core(self, core: Any | None) -> None:
+        old_store = getattr(self._core, "profiles", None)
+        if old_store is not None and hasattr(old_store, "remove_listener"):
+            old_store.remove_listener(self._profile_saved)
         self._core = core
+        store = getattr(core, "profiles", None)
+        if store is not None and hasattr(store, "add_listener"):
+            store.add_listener(self._profile_saved)
         self._profiles.clear()
         self._infos.clear()
         self._device_ids = ()
@@ -211,6 +216,19 @@ class TuningPanel(QWidget):
         if ids:
             self.device.setCurrentIndex(index)
             self._device_chosen()
+
+    def _profile_saved(self, path: Any, profile: Profile) -> None:
+        """A profile was saved (the wizard, or this panel): the devices it is for show and edit
+        the saved values from now on, so an edit never pushes older values to the pipeline."""
+        changed = [d for d, info in self._infos.items() if profile.matches(info)]
+        for device_id in changed:
+            self._profiles[device_id] = profile
+        if self.device_id() in changed:
+            code = self.axis_code()
+            self._device_chosen()
+            index = self.axis.findData(code) if code is not None else -1
+            if index >= 0:
+                self.axis.setCurrentIndex(index)
 
     def device_id(self) -> str | None:
         data = self.device.currentData()
@@ -384,11 +402,9 @@ class TuningPanel(QWidget):
         profile = self.profile(device_id) if device_id else None
         if profile is None or self._core is None:
             return
-        filename = (
-            profile.source.name if profile.source is not None else profile_filename(profile.name)
-        )
         try:
-            path = self._core.profiles.save_user(profile, filename)
+            # The device's one user file (ProfileStore.user_path_for), shared with the wizard.
+            path = self._core.profiles.save_user_profile(profile)
         except ProfileError as exc:
             self.message.setText("\n".join(exc.problems))
             return

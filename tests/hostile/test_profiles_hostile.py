@@ -391,3 +391,62 @@ def test_fuzz_parse_profile_direct(doc):
         P.parse_profile(doc)
     except P.ProfileError as exc:
         assert exc.problems
+
+
+# ---------------------------------------------------------------------- case 3: the panels
+class _Core:
+    """What the Tuning tab uses of CockpitCore: the pipeline and the profile store."""
+
+    def __init__(self, pipeline, store) -> None:
+        self.pipeline = pipeline
+        self.profiles = store
+
+
+def test_tuning_reloads_after_the_wizard_saves_and_never_pushes_old_values(qtbot, tmp_path):
+    from app.core.engine import DeviceStatus
+    from app.core.processing.pipeline import Pipeline
+    from app.widgets.tuning_panel import TuningPanel
+
+    store = P.ProfileStore(SHIPPED, tmp_path / "user")
+    shipped = store.match(T16000M)
+    info = DeviceInfo(
+        T16000M.path,
+        T16000M.identity,
+        {c: _axis_info(c) for c in shipped.axes},
+    )
+    pipeline = Pipeline()
+    pipeline.attach("tm", info, shipped)
+    panel = TuningPanel()
+    qtbot.addWidget(panel)
+    panel.show()
+    panel.set_core(_Core(pipeline, store))
+    panel.set_devices((DeviceStatus("tm", info, shipped.name, "connected", ("roll",)),))
+    panel.axis.setCurrentIndex(panel.axis.findData(0))
+    assert panel.axis_code() == 0
+    old_dz = panel.dead_zone.value()
+    # The wizard saves a recalibrated profile (what SavePage.validatePage does) and applies it.
+    wizard_profile = P.Profile(
+        name="Thrustmaster T.16000M FCS",
+        match=P.MatchRule(usb=("044f:b10a",)),
+        axes={**shipped.axes, 0: P.AxisConfig(role="roll", dead_zone=0.2)},
+    )
+    saved = store.save_user_profile(wizard_profile)
+    for code, cfg in wizard_profile.axes.items():
+        pipeline.update_axis_config("tm", code, cfg)
+    assert panel.axis_code() == 0  # the same axis stays selected
+    assert panel.dead_zone.value() == pytest.approx(0.2) != pytest.approx(old_dz)
+    # Editing another field pushes the new dead zone, not the old one.
+    pushed = []
+    panel.config_changed.connect(lambda device_id, code, cfg: pushed.append(cfg))
+    panel.invert.setChecked(not panel.invert.isChecked())
+    assert pushed and pushed[-1].dead_zone == pytest.approx(0.2)
+    # Tuning's Save writes the wizard's file, not a second one.
+    panel.save()
+    assert sorted(p.name for p in (tmp_path / "user").iterdir()) == [saved.name]
+    assert P.load_profile(saved).axes[0].invert == pushed[-1].invert
+
+
+def _axis_info(code: int):
+    from app.core.types import AxisInfo
+
+    return AxisInfo(code, P.axis_name(code), 0, 16383, 0, 0, 0, 8192)
