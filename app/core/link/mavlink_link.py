@@ -225,6 +225,10 @@ class _Command:
     until_disarmed: bool = False
 
 
+def _is_decimal(text: str) -> bool:
+    return text.isascii() and text.isdigit() and len(text) <= 10
+
+
 def parse_connection(url: str) -> tuple[str, int]:
     """Check a pymavlink connection string; returns (device, baud). Raises LinkError."""
     if not isinstance(url, str) or not url.strip():
@@ -233,7 +237,8 @@ def parse_connection(url: str) -> tuple[str, int]:
     for prefix in ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:"):
         if url.startswith(prefix):
             host, sep, port = url[len(prefix) :].rpartition(":")
-            if not sep or not host or not port.isdigit() or int(port) > 65535:
+            # isascii: str.isdigit() accepts '²' and '٣', which int() refuses.
+            if not sep or not host or not _is_decimal(port) or int(port) > 65535:
                 raise LinkError(f"MAVLink connection {url!r}: expected {prefix}HOST:PORT")
             return url, 0
     if ":" in url and not url.startswith("/"):
@@ -241,7 +246,7 @@ def parse_connection(url: str) -> tuple[str, int]:
     device, sep, baud = url.rpartition(",")
     if not sep:
         device, baud = url, "115200"
-    if not baud.isdigit() or int(baud) <= 0:
+    if not _is_decimal(baud) or int(baud) <= 0:
         raise LinkError(f"MAVLink connection {url!r}: baud {baud!r} is not a number, {_URL_HELP}")
     if os.path.isfile(device):
         raise LinkError(
