@@ -294,27 +294,6 @@ def discover_devices(
     return discover(input_dir, opener=opener)[0]
 
 
-def profile_names(infos: Iterable[DeviceInfo]) -> dict[str, str]:
-    """Name of the profile that matches each device (by path); empty when profiles are not
-    available (the processing layer is optional for discovery)."""
-    try:
-        from app.core import xdg
-        from app.core.processing.profiles import ProfileStore
-    except ImportError as exc:
-        log.debug("profiles not available: %s", exc)
-        return {}
-    store = ProfileStore(xdg.shipped_profiles_dir(), xdg.user_profiles_dir())
-    names: dict[str, str] = {}
-    for info in infos:
-        try:
-            profile = store.match(info)
-        except (OSError, ValueError) as exc:
-            names[info.path] = f"(profile error: {exc})"
-            continue
-        names[info.path] = str(getattr(profile, "name", profile))
-    return names
-
-
 def resolve_device(
     spec: str,
     input_dir: str | os.PathLike[str] = DEFAULT_INPUT_DIR,
