@@ -70,8 +70,9 @@ def _roles(entry: ProfileEntry) -> str:
     return " ".join(roles)
 
 
-def _entry_dict(entry: ProfileEntry) -> dict[str, Any]:
+def _entry_dict(entry: ProfileEntry, notices: list[str]) -> dict[str, Any]:
     profile = entry.profile
+    prefix = f"{display_path(entry.path)}: "
     return {
         "path": display_path(entry.path),
         "origin": entry.origin,
@@ -90,6 +91,8 @@ def _entry_dict(entry: ProfileEntry) -> dict[str, Any]:
         ),
         "overridden_by": str(entry.overridden_by) if entry.overridden_by else None,
         "problems": list(entry.problems),
+        # Duplicate usb ids and broken overrides this file is part of (named first in the line).
+        "notices": [n for n in notices if n.startswith(prefix)],
     }
 
 
@@ -97,7 +100,7 @@ def list_handler(args: argparse.Namespace) -> int:
     store = ProfileStore(args.shipped_dir, args.user_dir)
     entries = store.entries()
     if args.json:
-        print(json.dumps([_entry_dict(e) for e in entries], indent=2))
+        print(json.dumps([_entry_dict(e, store.notices) for e in entries], indent=2))
         return 0
     for origin, directory in (("shipped", store.shipped_dir), ("user", store.user_dir)):
         mine = [e for e in entries if e.origin == origin]

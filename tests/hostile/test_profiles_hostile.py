@@ -244,6 +244,10 @@ def test_profile_list_names_both_duplicate_paths(tmp_path, capsys):
     out = capsys.readouterr().out
     (line,) = [line for line in out.splitlines() if "also claimed" in line]
     assert str(old) in line and str(new) in line
+    assert main(["profile", "list", "--json", "--user-dir", str(user_dir)]) == 0
+    listed = {e["path"]: e for e in json.loads(capsys.readouterr().out)}
+    assert listed[str(old)]["notices"] == [line.removeprefix("note: ")]
+    assert listed[str(new)]["notices"] == []
 
 
 def test_broken_user_file_shadowing_a_shipped_one_is_reported(tmp_path):

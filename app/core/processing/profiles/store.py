@@ -315,7 +315,8 @@ class ProfileStore:
                 other = entry.profile
                 if other is None:
                     return False  # a broken file: save_profile refuses and says so
-                return bool(other.match.usb) and not set(other.match.usb) & set(profile.match.usb)
+                # Another device's profile (no usb id in common) is not ours to replace.
+                return not set(other.match.usb) & set(profile.match.usb)
         return False
 
     def save_user_profile(self, profile: Profile) -> Path:
