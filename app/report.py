@@ -290,6 +290,7 @@ def _state_timeline(painter: _Painter, data: LogData, rect: QRectF, t0: float, t
         # coordinate QPainter cannot handle.
         x = rect.left() + (t - t0) / span * rect.width()
         return min(max(x, rect.left()), rect.right())
+
     if states:
         start_i = 0
         for i in range(1, len(states) + 1):
