@@ -22,6 +22,7 @@ from app.core.processing.profiles import (
     load_profile,
 )
 from app.core.types import ROLE_UNUSED
+from app.core.untrusted import display_path
 
 
 def register(subparsers: Any) -> None:
@@ -69,10 +70,11 @@ def _roles(entry: ProfileEntry) -> str:
     return " ".join(roles)
 
 
-def _entry_dict(entry: ProfileEntry) -> dict[str, Any]:
+def _entry_dict(entry: ProfileEntry, notices: list[str]) -> dict[str, Any]:
     profile = entry.profile
+    prefix = f"{display_path(entry.path)}: "
     return {
-        "path": str(entry.path),
+        "path": display_path(entry.path),
         "origin": entry.origin,
         "valid": profile is not None,
         "name": profile.name if profile else None,
@@ -89,6 +91,8 @@ def _entry_dict(entry: ProfileEntry) -> dict[str, Any]:
         ),
         "overridden_by": str(entry.overridden_by) if entry.overridden_by else None,
         "problems": list(entry.problems),
+        # Duplicate usb ids and broken overrides this file is part of (named first in the line).
+        "notices": [n for n in notices if n.startswith(prefix)],
     }
 
 
@@ -96,7 +100,7 @@ def list_handler(args: argparse.Namespace) -> int:
     store = ProfileStore(args.shipped_dir, args.user_dir)
     entries = store.entries()
     if args.json:
-        print(json.dumps([_entry_dict(e) for e in entries], indent=2))
+        print(json.dumps([_entry_dict(e, store.notices) for e in entries], indent=2))
         return 0
     for origin, directory in (("shipped", store.shipped_dir), ("user", store.user_dir)):
         mine = [e for e in entries if e.origin == origin]
@@ -106,16 +110,18 @@ def list_handler(args: argparse.Namespace) -> int:
             print(f"  none{note}")
         for entry in mine:
             if entry.profile is None:
-                print(f"  {entry.path.name}: FAILED TO LOAD")
+                print(f"  {display_path(entry.path.name)}: FAILED TO LOAD")
                 for problem in entry.problems:
                     print(f"      {problem}")
                 continue
             hidden = f"  [replaced by {entry.overridden_by}]" if entry.overridden_by else ""
-            print(f"  {entry.path.name}: {entry.profile.name}{hidden}")
+            print(f"  {display_path(entry.path.name)}: {entry.profile.name}{hidden}")
             print(f"      match: {entry.profile.match.describe()}")
             roles = _roles(entry)
             if roles:
                 print(f"      roles: {roles}")
+    for notice in store.notices:
+        print(f"note: {notice}")
     failed = [e for e in entries if e.profile is None]
     if failed:
         print(f"{len(failed)} profile file(s) failed to load; fix them or remove them.")
@@ -133,7 +139,7 @@ def check_handler(args: argparse.Namespace) -> int:
                 print(problem, file=sys.stderr)
             continue
         if not args.quiet:
-            print(f"{path}: ok ({profile.name}; {profile.match.describe()})")
+            print(f"{display_path(path)}: ok ({profile.name}; {profile.match.describe()})")
     if bad:
         print(f"{bad} of {len(args.paths)} profile file(s) invalid", file=sys.stderr)
         return 1

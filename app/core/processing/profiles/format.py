@@ -1,34 +1,25 @@
-"""Device profiles: the versioned JSON format, its validation, the profile store, generic profiles.
+"""The profile file format: the dataclasses, validation of a decoded document, reading one file,
+and the JSON document written back (`profile_to_dict`).
 
-A profile says, for one device brand, which axis does what (role), how it is calibrated, its
-dead zones, filter, spike threshold, response curve and inversion, and which button triggers
-which action. The format is documented in docs/profile-format.md.
-
-Rules this module keeps:
-- Loading validates everything and reports every problem as `FILE: FIELD: what is wrong`
-  (all problems at once, not just the first) through `ProfileError`.
-- Saving is atomic (temp file in the same directory, fsync, os.replace) and refuses to replace a
-  file that is not a valid profile now, so a user's broken file is never silently lost.
-- No calibration in a profile means "use the device's absinfo range, centre at its midpoint":
-  ranges are never invented.
-Pure data and file I/O only: no Qt, and nothing here runs per sample.
+Loading validates everything and reports every problem as `FILE: FIELD: what is wrong` (all
+problems at once, not just the first) through `ProfileError`. No calibration in a profile means
+"use the device's absinfo range, centre at its midpoint": ranges are never invented. The format
+is documented in docs/profile-format.md.
 """
 
 from __future__ import annotations
 
-import contextlib
 import fnmatch
 import json
 import math
-import os
 import re
-import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from app.core import xdg
+from app.core import untrusted
+from app.core.processing.profiles.codes import axis_code, axis_name, button_code, button_name
 from app.core.types import (
     ACTIONS,
     CENTRED_ROLES,
@@ -50,112 +41,6 @@ KINDS = tuple(k.value for k in DeviceKind)
 MAX_DEAD_ZONE = 0.5
 DEFAULT_DEAD_ZONE_CENTRED = 0.05
 DEFAULT_DEAD_ZONE_ONE_SIDED = 0.02
-
-# --- event code names (linux/input-event-codes.h); profiles name axes and buttons this way ---
-
-ABS_NAMES: dict[int, str] = {
-    0x00: "ABS_X",
-    0x01: "ABS_Y",
-    0x02: "ABS_Z",
-    0x03: "ABS_RX",
-    0x04: "ABS_RY",
-    0x05: "ABS_RZ",
-    0x06: "ABS_THROTTLE",
-    0x07: "ABS_RUDDER",
-    0x08: "ABS_WHEEL",
-    0x09: "ABS_GAS",
-    0x0A: "ABS_BRAKE",
-    0x10: "ABS_HAT0X",
-    0x11: "ABS_HAT0Y",
-    0x12: "ABS_HAT1X",
-    0x13: "ABS_HAT1Y",
-    0x14: "ABS_HAT2X",
-    0x15: "ABS_HAT2Y",
-    0x16: "ABS_HAT3X",
-    0x17: "ABS_HAT3Y",
-    0x18: "ABS_PRESSURE",
-    0x19: "ABS_DISTANCE",
-    0x1A: "ABS_TILT_X",
-    0x1B: "ABS_TILT_Y",
-    0x1C: "ABS_TOOL_WIDTH",
-    0x20: "ABS_VOLUME",
-    0x21: "ABS_PROFILE",
-    0x28: "ABS_MISC",
-}
-ABS_CODES: dict[str, int] = {name: code for code, name in ABS_NAMES.items()}
-HAT_CODES = frozenset(range(0x10, 0x18))
-
-_JOYSTICK_BUTTONS = (
-    "BTN_TRIGGER",
-    "BTN_THUMB",
-    "BTN_THUMB2",
-    "BTN_TOP",
-    "BTN_TOP2",
-    "BTN_PINKIE",
-    "BTN_BASE",
-    "BTN_BASE2",
-    "BTN_BASE3",
-    "BTN_BASE4",
-    "BTN_BASE5",
-    "BTN_BASE6",
-)
-_GAMEPAD_BUTTONS = (
-    "BTN_SOUTH",
-    "BTN_EAST",
-    "BTN_C",
-    "BTN_NORTH",
-    "BTN_WEST",
-    "BTN_Z",
-    "BTN_TL",
-    "BTN_TR",
-    "BTN_TL2",
-    "BTN_TR2",
-    "BTN_SELECT",
-    "BTN_START",
-    "BTN_MODE",
-    "BTN_THUMBL",
-    "BTN_THUMBR",
-)
-BUTTON_NAMES: dict[int, str] = {0x100 + i: f"BTN_{i}" for i in range(10)}
-BUTTON_NAMES.update({0x120 + i: name for i, name in enumerate(_JOYSTICK_BUTTONS)})
-BUTTON_NAMES[0x12F] = "BTN_DEAD"
-BUTTON_NAMES.update({0x130 + i: name for i, name in enumerate(_GAMEPAD_BUTTONS)})
-BUTTON_NAMES.update({0x2C0 + i: f"BTN_TRIGGER_HAPPY{i + 1}" for i in range(40)})
-BUTTON_CODES: dict[str, int] = {name: code for code, name in BUTTON_NAMES.items()}
-# Aliases the kernel header also defines.
-BUTTON_CODES.update({"BTN_JOYSTICK": 0x120, "BTN_GAMEPAD": 0x130, "BTN_A": 0x130, "BTN_B": 0x131})
-BUTTON_CODES.update({"BTN_X": 0x133, "BTN_Y": 0x134})
-
-_HEX_CODE = re.compile(r"^0x[0-9a-fA-F]{1,4}$")
-
-
-def axis_name(code: int) -> str:
-    """'ABS_X' for 0, '0x29' for codes without a kernel name."""
-    return ABS_NAMES.get(code, f"0x{code:02x}")
-
-
-def axis_code(name: str) -> int | None:
-    """0 for 'ABS_X', 41 for '0x29'; None when the text names no absolute axis."""
-    if name in ABS_CODES:
-        return ABS_CODES[name]
-    if _HEX_CODE.match(name):
-        code = int(name, 16)
-        return code if code <= 0x3F else None
-    return None
-
-
-def button_name(code: int) -> str:
-    return BUTTON_NAMES.get(code, f"0x{code:03x}")
-
-
-def button_code(name: str) -> int | None:
-    if name in BUTTON_CODES:
-        return BUTTON_CODES[name]
-    if _HEX_CODE.match(name):
-        code = int(name, 16)
-        return code if 0x100 <= code <= 0x2FF else None
-    return None
-
 
 # --- the profile model ---
 
@@ -293,6 +178,15 @@ class _Problems:
         self.items.append(f"{self.where}: {fieldname}: {message}")
 
 
+def _show(value: Any) -> str:
+    # A bad value quoted in a message, cut short: a 100 KB list must not become a 100 KB line.
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -312,7 +206,7 @@ def _number(
     value = data[key]
     fieldname = f"{where}.{key}"
     if not _is_number(value):
-        problems.add(fieldname, f"{json.dumps(value)} is not a number")
+        problems.add(fieldname, f"{_show(value)} is not a number")
         return default
     low_bad = lo is not None and (value <= lo if lo_open else value < lo)
     if low_bad or (hi is not None and value > hi):
@@ -345,12 +239,12 @@ def _parse_match(data: Any, problems: _Problems) -> MatchRule:
         if isinstance(item, str) and re.fullmatch(r"[0-9a-fA-F]{4}:[0-9a-fA-F]{4}", item):
             usb.append(item.lower())
         else:
-            problems.add(f"match.usb[{i}]", f"{json.dumps(item)} is not a 'vvvv:pppp' hex id")
+            problems.add(f"match.usb[{i}]", f"{_show(item)} is not a 'vvvv:pppp' hex id")
     for i, item in enumerate(data.get("name", [])):
         if isinstance(item, str) and item:
             names.append(item)
         else:
-            problems.add(f"match.name[{i}]", f"{json.dumps(item)} is not a non-empty name glob")
+            problems.add(f"match.name[{i}]", f"{_show(item)} is not a non-empty name glob")
     if not isinstance(data.get("usb", []), list):
         problems.add("match.usb", "must be a list of 'vvvv:pppp' ids")
     if not isinstance(data.get("name", []), list):
@@ -373,15 +267,18 @@ def _parse_calibration(data: Any, where: str, problems: _Problems) -> Calibratio
     for key in ("min", "max"):
         value = data.get(key)
         if not (isinstance(value, int) and not isinstance(value, bool)):
-            problems.add(f"{where}.{key}", f"{json.dumps(value)} is not an integer raw value")
+            problems.add(f"{where}.{key}", f"{_show(value)} is not an integer raw value")
             ok = False
     centre = data.get("centre")
     if centre is not None and not _is_number(centre):
-        problems.add(f"{where}.centre", f"{json.dumps(centre)} is not a number")
+        problems.add(f"{where}.centre", f"{_show(centre)} is not a number")
         ok = False
     if not ok:
         return None
     lo, hi = data["min"], data["max"]
+    if not (-RAW_LIMIT <= lo < RAW_LIMIT and -RAW_LIMIT <= hi < RAW_LIMIT):
+        problems.add(where, f"min {lo} / max {hi}: raw values are 32-bit (±{RAW_LIMIT})")
+        return None
     if lo >= hi:
         problems.add(where, f"min {lo} must be below max {hi}")
         return None
@@ -396,7 +293,7 @@ def _parse_filter(data: Any, where: str, problems: _Problems) -> FilterConfig:
         return FilterConfig()
     if not isinstance(data, dict) or data.get("type") not in FILTER_TYPES:
         kind = data.get("type") if isinstance(data, dict) else data
-        problems.add(f"{where}.type", f"{json.dumps(kind)} is not one of {', '.join(FILTER_TYPES)}")
+        problems.add(f"{where}.type", f"{_show(kind)} is not one of {', '.join(FILTER_TYPES)}")
         return FilterConfig()
     kind = data["type"]
     if kind == "none":
@@ -429,7 +326,7 @@ def _parse_curve(data: Any, role: str, where: str, problems: _Problems) -> Curve
         return CurveConfig()
     if not isinstance(data, dict) or data.get("type") not in CURVE_TYPES:
         kind = data.get("type") if isinstance(data, dict) else data
-        problems.add(f"{where}.type", f"{json.dumps(kind)} is not one of {', '.join(CURVE_TYPES)}")
+        problems.add(f"{where}.type", f"{_show(kind)} is not one of {', '.join(CURVE_TYPES)}")
         return CurveConfig()
     kind = data["type"]
     if kind == "linear":
@@ -450,7 +347,7 @@ def _parse_curve(data: Any, role: str, where: str, problems: _Problems) -> Curve
     points: list[tuple[float, float]] = []
     for i, p in enumerate(raw_points):
         if not (isinstance(p, list) and len(p) == 2 and all(_is_number(v) for v in p)):
-            problems.add(f"{pfield}[{i}]", f"{json.dumps(p)} is not an [x, y] pair of numbers")
+            problems.add(f"{pfield}[{i}]", f"{_show(p)} is not an [x, y] pair of numbers")
             return CurveConfig()
         points.append((float(p[0]), float(p[1])))
     for i in range(1, len(points)):
@@ -497,7 +394,7 @@ def _parse_axis(data: Any, where: str, problems: _Problems) -> AxisConfig | None
     role = data.get("role")
     if role not in (*ROLES, ROLE_UNUSED):
         problems.add(
-            f"{where}.role", f"{json.dumps(role)} is not one of {', '.join((*ROLES, ROLE_UNUSED))}"
+            f"{where}.role", f"{_show(role)} is not one of {', '.join((*ROLES, ROLE_UNUSED))}"
         )
         return None
     default_dz = (
@@ -510,7 +407,7 @@ def _parse_axis(data: Any, where: str, problems: _Problems) -> AxisConfig | None
     spike = _number(data, "spike_threshold", where, problems, None, 0.0, 1.0, lo_open=True)
     invert = data.get("invert", False)
     if not isinstance(invert, bool):
-        problems.add(f"{where}.invert", f"{json.dumps(invert)} is not true or false")
+        problems.add(f"{where}.invert", f"{_show(invert)} is not true or false")
         invert = False
     return AxisConfig(
         role=role,
@@ -531,7 +428,7 @@ def _parse_button(data: Any, where: str, problems: _Problems) -> ButtonConfig | 
     _check_keys(data, ("action", "mode"), where, problems)
     action = data.get("action")
     if action not in ACTIONS:
-        problems.add(f"{where}.action", f"{json.dumps(action)} is not one of {', '.join(ACTIONS)}")
+        problems.add(f"{where}.action", f"{_show(action)} is not one of {', '.join(ACTIONS)}")
         return None
     mode = data.get("mode")
     if action == "mode":
@@ -550,18 +447,18 @@ _TOP_KEYS = ("format", "version", "name", "notes", "kind", "match", "yaw_source"
 def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
     """Validate a decoded JSON document and build the Profile; raises ProfileError listing every
     problem as `SOURCE: FIELD: what is wrong`."""
-    where = str(source)
+    where = untrusted.display_path(source)
     problems = _Problems(where)
     if not isinstance(data, dict):
         raise ProfileError([f"{where}: (top level): must be a JSON object"])
     _check_keys(data, _TOP_KEYS, "", problems)
     if data.get("format") != FORMAT_NAME:
-        problems.add("format", f'{json.dumps(data.get("format"))} is not "{FORMAT_NAME}"')
+        problems.add("format", f'{_show(data.get("format"))} is not "{FORMAT_NAME}"')
     version = data.get("version")
     if version != FORMAT_VERSION:
         problems.add(
             "version",
-            f"{json.dumps(version)} is not supported (this version reads version {FORMAT_VERSION})",
+            f"{_show(version)} is not supported (this version reads version {FORMAT_VERSION})",
         )
     name = data.get("name")
     if not (isinstance(name, str) and name.strip()):
@@ -575,13 +472,11 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
         notes = ""
     kind = data.get("kind")
     if kind is not None and kind not in KINDS:
-        problems.add("kind", f"{json.dumps(kind)} is not one of {', '.join(KINDS)}")
+        problems.add("kind", f"{_show(kind)} is not one of {', '.join(KINDS)}")
         kind = None
     yaw_source = data.get("yaw_source", "auto")
     if yaw_source not in YAW_SOURCES:
-        problems.add(
-            "yaw_source", f"{json.dumps(yaw_source)} is not one of {', '.join(YAW_SOURCES)}"
-        )
+        problems.add("yaw_source", f"{_show(yaw_source)} is not one of {', '.join(YAW_SOURCES)}")
         yaw_source = "auto"
     match = _parse_match(data.get("match"), problems)
 
@@ -644,21 +539,29 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
     )
 
 
+MAX_PROFILE_BYTES = 1 << 20  # a real profile is a few KiB
+MAX_PROFILE_DEPTH = 16  # the deepest field (a curve point) is 6 levels down
+RAW_LIMIT = 1 << 31  # calibration values are evdev raw values: signed 32-bit
+
+
 def load_profile(path: str | Path) -> Profile:
-    """Read and validate one profile file; ProfileError names the file and every bad field."""
+    """Read and validate one profile file; ProfileError names the file and every bad field.
+
+    Limits (docs/profile-format.md): a regular file (a FIFO, device or directory is refused
+    without being read), at most MAX_PROFILE_BYTES, JSON nested at most MAX_PROFILE_DEPTH deep,
+    integers of at most 20 digits, finite numbers, valid Unicode text."""
     path = Path(path)
+    where = untrusted.display_path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = untrusted.read_json_file(
+            path, max_bytes=MAX_PROFILE_BYTES, max_depth=MAX_PROFILE_DEPTH
+        )
     except OSError as exc:
-        raise ProfileError([f"{path}: (file): cannot read: {exc.strerror or exc}"]) from exc
-    except UnicodeDecodeError as exc:
-        raise ProfileError([f"{path}: (file): not UTF-8 text: {exc.reason}"]) from exc
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
         raise ProfileError(
-            [f"{path}: line {exc.lineno} column {exc.colno}: invalid JSON: {exc.msg}"]
+            [f"{where}: (file): cannot read: {untrusted.os_error_text(exc)}"]
         ) from exc
+    except untrusted.UntrustedInputError as exc:
+        raise ProfileError([f"{where}: {exc.where()}: {exc.message}"]) from exc
     return parse_profile(data, path)
 
 
@@ -736,254 +639,6 @@ def profile_to_dict(profile: Profile) -> dict[str, Any]:
         buttons[button_name(code)] = entry
     out["buttons"] = buttons
     return out
-
-
-def save_profile(profile: Profile, path: str | Path) -> Path:
-    """Write `profile` to `path` atomically (temp file in the same dir, fsync, os.replace).
-
-    Refuses (ProfileError) to replace an existing file that is not a valid profile now: that file
-    is the user's and may hold work; fix or remove it, or save under another name."""
-    path = Path(path)
-    if path.exists():
-        try:
-            load_profile(path)
-        except ProfileError as exc:
-            raise ProfileError(
-                [
-                    f"{path}: (file): not saved: the existing file is not a valid profile and is "
-                    "left untouched; fix or remove it, or save under another name",
-                    *exc.problems,
-                ]
-            ) from exc
-    document = profile_to_dict(profile)
-    parse_profile(document, path)  # never write what we could not read back
-    text = json.dumps(document, indent=2, ensure_ascii=False) + "\n"
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise ProfileError([f"{path}: (file): cannot create: {exc.strerror or exc}"]) from exc
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp_name, path)
-    except OSError as exc:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp_name)
-        raise ProfileError([f"{path}: (file): cannot write: {exc.strerror or exc}"]) from exc
-    _fsync_dir(path.parent)
-    return path
-
-
-def _fsync_dir(directory: Path) -> None:
-    # Makes the rename itself durable; some filesystems refuse O_RDONLY fsync on dirs, harmless.
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def profile_filename(name: str) -> str:
-    """'Logitech Extreme 3D Pro' → 'logitech-extreme-3d-pro.json'."""
-    slug = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
-    return f"{slug or 'profile'}.json"
-
-
-# --- generic profiles for unknown devices ---
-
-
-def _first_present(codes: Iterable[int], available: Mapping[int, Any]) -> int | None:
-    return next((c for c in codes if c in available), None)
-
-
-ABS_X, ABS_Y, ABS_Z, ABS_RX, ABS_RY, ABS_RZ, ABS_THROTTLE, ABS_RUDDER = range(8)
-ABS_GAS, ABS_BRAKE = 0x09, 0x0A
-
-
-def _looks_like_pedals(info: DeviceInfo) -> bool:
-    if info.kind is DeviceKind.PEDALS:
-        return True
-    if info.kind is not DeviceKind.OTHER or info.buttons:
-        return False
-    main = {c for c in info.axes if c not in HAT_CODES}
-    has_rudder = bool(main & {ABS_RUDDER, ABS_RZ, ABS_Z})
-    return has_rudder and {ABS_X, ABS_Y} <= main and len(main) <= 4
-
-
-def _looks_like_throttle(info: DeviceInfo) -> bool:
-    if info.kind is DeviceKind.THROTTLE:
-        return True
-    return (
-        info.kind is DeviceKind.OTHER
-        and not ({ABS_X, ABS_Y} <= set(info.axes))
-        and bool({ABS_THROTTLE, ABS_Z, ABS_GAS} & set(info.axes))
-    )
-
-
-def generic_profile(info: DeviceInfo) -> Profile:
-    """A starting profile for a device no profile matches, derived from its capabilities.
-
-    Pedal-like (kind pedals, or no buttons with X + Y + a rudder-like axis): ABS_RUDDER, else
-    ABS_RZ, else ABS_Z → yaw; ABS_X → left toe brake, ABS_Y → right toe brake.
-    Throttle-like (kind throttle, or no X/Y pair): ABS_THROTTLE, else ABS_Z, else ABS_GAS →
-    throttle. Otherwise a stick: ABS_X → roll, ABS_Y → pitch inverted (pulling back is positive
-    raw, pushing forward is positive pitch), ABS_RZ else ABS_RUDDER → yaw, ABS_THROTTLE else
-    ABS_Z → throttle. Hats and everything else stay unused; no buttons are mapped; no
-    calibration (the absinfo range is used until the wizard measures the device)."""
-    roles: dict[int, tuple[str, bool]] = {}
-    axes = info.axes
-    if _looks_like_pedals(info):
-        kind = DeviceKind.PEDALS.value
-        rudder = _first_present((ABS_RUDDER, ABS_RZ, ABS_Z), axes)
-        if rudder is not None:
-            roles[rudder] = ("yaw", False)
-        left = _first_present((ABS_X, ABS_BRAKE), axes)
-        right = _first_present((ABS_Y, ABS_GAS), axes)
-        if left is not None and right is not None and left != right:
-            roles[left] = ("toe_brake_left", False)
-            roles[right] = ("toe_brake_right", False)
-    elif _looks_like_throttle(info):
-        kind = DeviceKind.THROTTLE.value
-        throttle = _first_present((ABS_THROTTLE, ABS_Z, ABS_GAS), axes)
-        if throttle is not None:
-            roles[throttle] = ("throttle", False)
-    else:
-        kind = (
-            info.kind.value
-            if info.kind in (DeviceKind.STICK, DeviceKind.GAMEPAD)
-            else DeviceKind.STICK.value
-        )
-        if ABS_X in axes:
-            roles[ABS_X] = ("roll", False)
-        if ABS_Y in axes:
-            roles[ABS_Y] = ("pitch", True)
-        yaw = _first_present((ABS_RZ, ABS_RUDDER), axes)
-        if yaw is not None:
-            roles[yaw] = ("yaw", False)
-        throttle = _first_present((ABS_THROTTLE, ABS_Z), axes)
-        if throttle is not None:
-            roles[throttle] = ("throttle", False)
-    configs: dict[int, AxisConfig] = {}
-    for code in sorted(axes):
-        role, invert = roles.get(code, (ROLE_UNUSED, False))
-        dead_zone = (
-            0.0
-            if role == ROLE_UNUSED
-            else DEFAULT_DEAD_ZONE_ONE_SIDED
-            if role in ONE_SIDED_ROLES
-            else DEFAULT_DEAD_ZONE_CENTRED
-        )
-        configs[code] = AxisConfig(role=role, dead_zone=dead_zone, invert=invert)
-    return Profile(
-        name=f"Generic: {info.identity.name}",
-        match=MatchRule(usb=(info.identity.usb_id,), names=(_glob_escape(info.identity.name),)),
-        axes=configs,
-        notes=(
-            "Derived from the device's capabilities because no profile matched it. Run the "
-            "calibration wizard to confirm roles, directions and ranges."
-        ),
-        kind=kind,
-    )
-
-
-def _glob_escape(name: str) -> str:
-    return re.sub(r"([*?\[])", r"[\1]", name)
-
-
-# --- the store: shipped + user profiles ---
-
-
-@dataclass(frozen=True, slots=True)
-class ProfileEntry:
-    """One profile file: where it is, whether it loaded, and whether a user file hides it."""
-
-    path: Path
-    origin: str  # "shipped" or "user"
-    profile: Profile | None
-    problems: tuple[str, ...] = ()
-    overridden_by: Path | None = None
-
-    @property
-    def active(self) -> bool:
-        return self.profile is not None and self.overridden_by is None
-
-
-class ProfileStore:
-    """Shipped profiles plus the user's, the user's winning.
-
-    A valid user file with the same file name as a shipped one replaces it; when matching a
-    device, a vendor:product match beats a name match, and at equal strength a user profile beats
-    a shipped one. Files that fail to load are listed in `problems` and left untouched."""
-
-    def __init__(self, shipped_dir: Path | None = None, user_dir: Path | None = None) -> None:
-        self.shipped_dir = xdg.shipped_profiles_dir() if shipped_dir is None else Path(shipped_dir)
-        self.user_dir = xdg.user_profiles_dir() if user_dir is None else Path(user_dir)
-        self._entries: list[ProfileEntry] = []
-        self.reload()
-
-    def reload(self) -> None:
-        shipped = self._scan(self.shipped_dir, "shipped")
-        user = self._scan(self.user_dir, "user")
-        valid_user = {e.path.name: e.path for e in user if e.profile is not None}
-        shipped = [
-            replace(e, overridden_by=valid_user[e.path.name]) if e.path.name in valid_user else e
-            for e in shipped
-        ]
-        self._entries = shipped + user
-
-    @staticmethod
-    def _scan(directory: Path, origin: str) -> list[ProfileEntry]:
-        if not directory.is_dir():
-            return []
-        entries = []
-        for path in sorted(directory.glob("*.json")):
-            try:
-                entries.append(ProfileEntry(path, origin, load_profile(path)))
-            except ProfileError as exc:
-                entries.append(ProfileEntry(path, origin, None, tuple(exc.problems)))
-        return entries
-
-    def entries(self) -> list[ProfileEntry]:
-        return list(self._entries)
-
-    @property
-    def problems(self) -> list[str]:
-        return [p for e in self._entries for p in e.problems]
-
-    def find(self, info: DeviceInfo) -> Profile | None:
-        """The best matching profile, or None when none matches."""
-        best: tuple[int, int] = (0, -1)
-        found: Profile | None = None
-        for entry in self._entries:
-            if not entry.active or entry.profile is None:
-                continue
-            score = entry.profile.match.score(info.identity)
-            if score == 0:
-                continue
-            key = (score, 1 if entry.origin == "user" else 0)
-            if key > best:
-                best, found = key, entry.profile
-        return found
-
-    def match(self, info: DeviceInfo) -> Profile:
-        """The best matching profile, or a generic one derived from the device's capabilities."""
-        found = self.find(info)
-        return found if found is not None else generic_profile(info)
-
-    def save_user(self, profile: Profile, filename: str | None = None) -> Path:
-        """Save into the user profile dir (atomic; refuses to replace an invalid file)."""
-        path = self.user_dir / (filename or profile_filename(profile.name))
-        saved = save_profile(profile, path)
-        self.reload()
-        return saved
 
 
 def check_against_device(profile: Profile, info: DeviceInfo) -> list[str]:
