@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import pytest
 
 from app.core.input import demo, evemu
 from app.core.input.evemu import EvemuError, EvemuSource, RecordedEvent
+from app.core.input.loop import InputLoop
 from app.core.input.source import SourceEnded
 from app.core.types import EV_ABS, EV_KEY, EV_SYN, SYN_REPORT, DeviceKind
 
@@ -218,15 +220,142 @@ def test_pipe_replay_is_incremental_and_buffers_partial_lines():
     assert [(e.code, e.value) for e in first] == [(7, 600)]
     os.write(w, b"00 0000\nE: 10.000000 0003 0007 0700\n")  # recorded 10 s later
     second = src.read(time.monotonic_ns())
-    assert [(e.type, e.code) for e in second] == [(EV_SYN, SYN_REPORT)]
-    due = src.next_due_ns()
-    assert due is not None and due - time.monotonic_ns() > 9e9  # waits for its recorded time
-    assert src.read(due) and src.current_state()[7] == 700
+    # Live input: an event that arrives earlier than its recorded time predicts moves the
+    # stream's anchor; it is not held back to the recorded spacing.
+    assert [(e.type, e.code, e.value) for e in second] == [
+        (EV_SYN, SYN_REPORT, 0),
+        (EV_ABS, 7, 700),
+    ]
+    assert src.next_due_ns() is None and src.current_state()[7] == 700
     os.close(w)
     with pytest.raises(SourceEnded):
         src.read(time.monotonic_ns())
     assert src.fileno() is None
     src.close()
+
+
+# ------------------------------------------------------------------ live stream timing (issue 13)
+def _report(t_s: float, value: int, code: int = 0) -> bytes:
+    sec, usec = divmod(round(t_s * 1e6), 1_000_000)
+    return (
+        f"E: {sec}.{usec:06d} 0003 {code:04x} {value:04d}\nE: {sec}.{usec:06d} 0000 0000 0000\n"
+    ).encode()
+
+
+def _stick_header() -> bytes:
+    text = evemu.format_description(evemu.device_from_info(demo.DEMO_STICK))
+    return (text + "#      Waiting for events      #\n").encode()
+
+
+class FakeClock:
+    def __init__(self, t_ns: int) -> None:
+        self.t_ns = t_ns
+
+    def __call__(self) -> int:
+        return self.t_ns
+
+
+@pytest.mark.parametrize("recorder_head_start_s", [0.0, 0.5, 1.0])
+def test_stream_backlog_goes_out_at_once_and_adds_no_delay_to_live_events(
+    recorder_head_start_s,
+):
+    # The recorder ran `recorder_head_start_s` before the app read: its reports (every 10 ms)
+    # wait in the pipe. Then the app reads, and the recorder goes on writing live.
+    r, w = os.pipe()
+    backlog = b"".join(
+        _report(i * 0.01, 100 + i) for i in range(int(recorder_head_start_s / 0.01) + 1)
+    )
+    os.write(w, _stick_header() + backlog)
+    start_ns = 50_000_000_000
+    clock = FakeClock(start_ns)
+    src = EvemuSource(r, name="pipe", clock=clock)
+    got = src.read(clock.t_ns)
+    while len(got) < backlog.count(b"\n"):  # more than one chunk: read on at the same instant
+        more = src.read(clock.t_ns)
+        assert more, "backlog not delivered at once"
+        got += more
+    assert all(e.t_read_ns == start_ns for e in got)
+    for k in range(1, 30):
+        # Live: written (and read) k*10 ms after the app started, recorded as such.
+        clock.t_ns = start_ns + k * 10_000_000
+        os.write(w, _report(recorder_head_start_s + k * 0.01, 600 + k))
+        due = src.next_due_ns()
+        assert due is None or due <= clock.t_ns
+        events = src.read(clock.t_ns)
+        assert [(e.type, e.value) for e in events] == [(EV_ABS, 600 + k), (EV_SYN, 0)], k
+    assert src.lateness_ns() == 0
+    os.close(w)
+    src.close()
+
+
+def test_fifo_start_up_lateness_is_not_kept(tmp_path):
+    # The first event is read 5 ms after it was written (the app was busy starting); the next
+    # ones are read at once. They must not inherit the first one's 5 ms.
+    fifo = tmp_path / "live.fifo"
+    os.mkfifo(fifo)
+    rfd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+    wfd = os.open(fifo, os.O_WRONLY)
+    os.set_blocking(rfd, True)
+    os.write(wfd, _stick_header())
+    clock = FakeClock(7_000_000_000)
+    src = EvemuSource(rfd, name=str(fifo), clock=clock)
+    os.write(wfd, _report(0.0, 500))
+    clock.t_ns += 5_000_000
+    assert [e.value for e in src.read(clock.t_ns)] == [500, 0]
+    for k in range(1, 20):
+        clock.t_ns = 7_000_000_000 + k * 4_000_000  # recorded every 4 ms, read when written
+        os.write(wfd, _report(k * 0.004, 500 + k))
+        assert [e.value for e in src.read(clock.t_ns)] == [500 + k, 0], k
+    # Jitter is measured against the earliest arrival, not the start-up's.
+    clock.t_ns = 7_000_000_000 + 80_000_000 + 3_000_000  # recorded at 80 ms, read 3 ms late
+    os.write(wfd, _report(0.080, 400))
+    assert [e.value for e in src.read(clock.t_ns)] == [400, 0]
+    assert src.lateness_ns() == 3_000_000
+    os.close(wfd)
+    src.close()
+
+
+def test_live_pipe_events_reach_the_loop_within_50_ms_of_their_write():
+    # Real time: a recorder thread that started 0.5 s before the app writes a report every
+    # 10 ms; the input loop reads the pipe. Each live report must come out soon after its write.
+    r, w = os.pipe()
+    head_start_s = 0.5
+    os.write(w, _stick_header() + b"".join(_report(i * 0.01, 100) for i in range(50)))
+    written: dict[int, int] = {}
+    delivered: dict[int, int] = {}
+    done = threading.Event()
+
+    def recorder() -> None:
+        t0 = time.monotonic()
+        for k in range(60):
+            value = 200 + k
+            written[value] = time.monotonic_ns()
+            os.write(w, _report(head_start_s + time.monotonic() - t0, value))
+            if done.wait(0.01):
+                return
+
+    def on_batch(batch) -> None:
+        for ev in batch.events:
+            if ev.type == EV_ABS and ev.value >= 200:
+                delivered[ev.value] = time.monotonic_ns()
+
+    loop = InputLoop(on_batch, lambda e: None, stale_after_s=1000.0)
+    loop.add_source(EvemuSource(r, name="pipe"))
+    thread = threading.Thread(target=recorder)
+    thread.start()
+    deadline = time.monotonic() + 20.0
+    try:
+        while len(delivered) < 60 and time.monotonic() < deadline:
+            loop.run_once(0.05)
+    finally:
+        done.set()
+        thread.join()
+        loop.close()
+        os.close(w)
+    delays_ms = sorted((delivered[v] - written[v]) / 1e6 for v in delivered)
+    assert len(delays_ms) == 60
+    assert delays_ms[len(delays_ms) // 2] < 50.0, delays_ms  # the old anchor: ~500 ms each
+    assert delays_ms[-1] < 400.0, delays_ms
 
 
 def test_looped_file_restarts(tmp_path):

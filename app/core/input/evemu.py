@@ -13,7 +13,9 @@ from __future__ import annotations
 import errno
 import logging
 import os
+import re
 import select
+import stat
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -60,7 +62,17 @@ _TYPE_NAMES = {
 }
 _PROP_BYTES = 8
 log = logging.getLogger(__name__)
-_READ_CHUNK = 65536
+_READ_CHUNK = 65536  # one read() from a stream
+_FILE_CHUNK = 1 << 20  # one read() from a regular file
+# Limits the reader states (docs/input-devices.md "Limits of the evemu reader").
+MAX_LINE_BYTES = 64 * 1024  # evemu-record writes lines under 200 bytes
+MAX_EVENT_SEC = 2**32 - 1  # event times: 0..~136 years (evemu 1.x wrote absolute Unix times)
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # absinfo and event values are __s32 in the kernel
+MAX_EVENTS_PER_READ = 1024  # one read() hands the loop at most this many events
+_EV_MAX = 0x1F
+_ABS_MAX = 0x3F
+_MAX_CODE = 0x2FF  # KEY_MAX, the largest code of any event type
+_MAX_PROP = 0x1F  # INPUT_PROP_MAX
 
 
 class EvemuError(ValueError):
@@ -291,18 +303,122 @@ class EvemuWriter:
         self._fp.flush()
 
 
-def _hex(token: str) -> int:
-    return int(token, 16)
+_NUMBER = re.compile(r"[+-]?[0-9]+\Z")
+_HEX = re.compile(r"(?:0[xX])?[0-9a-fA-F]{1,8}\Z")
+
+
+def _hex(token: str, what: str, max_value: int) -> int:
+    """A hex field (evemu writes `%02x` / `%04x`) in 0..max_value."""
+    if not _HEX.match(token):
+        raise ValueError(f"{what} {token[:20]!r} is not a hex number")
+    value = int(token, 16)
+    if value > max_value:
+        raise ValueError(f"{what} 0x{value:x} is above 0x{max_value:x}")
+    return value
+
+
+def _digits(token: str) -> int:
+    return len(token.lstrip("+-").lstrip("0"))
+
+
+def _int(token: str, what: str, lo: int = INT32_MIN, hi: int = INT32_MAX) -> int:
+    """A decimal field in lo..hi. The digit count is checked first, so 10^400 costs one
+    comparison and never a big-number conversion."""
+    if not _NUMBER.match(token):
+        raise ValueError(f"{what} {token[:20]!r} is not a whole number")
+    if _digits(token) > 19:
+        raise ValueError(f"{what} {token[:20]}... is outside {lo}..{hi}")
+    value = int(token)
+    if not lo <= value <= hi:
+        raise ValueError(f"{what} {value} is outside {lo}..{hi}")
+    return value
+
+
+def _clamped_int32(token: str) -> tuple[int, bool]:
+    """An event value as the kernel holds it (__s32): clamped, and whether it had to be."""
+    if not _NUMBER.match(token):
+        raise ValueError(f"event value {token[:20]!r} is not a whole number")
+    if _digits(token) > 10:
+        return (INT32_MIN if token.startswith("-") else INT32_MAX), True
+    value = int(token)
+    clamped = min(max(value, INT32_MIN), INT32_MAX)
+    return clamped, clamped != value
+
+
+def _is_comment(line: bytes | bytearray) -> bool:
+    return line[:64].lstrip().startswith(b"#")
+
+
+class _LineSplitter:
+    """Cuts byte chunks into lines in linear time, holding at most `limit` bytes of one line.
+
+    A longer comment line (`#`) is skipped in bounded memory and comes out as an empty comment
+    `b"#"`, so line numbers stay right; any other longer line comes out as None (an error)."""
+
+    def __init__(self, limit: int = MAX_LINE_BYTES) -> None:
+        self._limit = limit
+        self._buf = bytearray()
+        self._skipping = False
+
+    def feed(self, chunk: bytes) -> list[bytes | None]:
+        out: list[bytes | None] = []
+        start, size = 0, len(chunk)
+        while start < size:
+            nl = chunk.find(b"\n", start)
+            if self._skipping:
+                if nl < 0:
+                    return out
+                self._skipping = False
+                out.append(b"#")
+                start = nl + 1
+                continue
+            if nl < 0:
+                self._buf += chunk[start:]
+                if len(self._buf) > self._limit:
+                    if _is_comment(self._buf):
+                        self._skipping = True
+                    else:
+                        out.append(None)
+                    self._buf.clear()
+                return out
+            if self._buf:
+                line = bytes(self._buf) + chunk[start:nl]
+                self._buf.clear()
+            else:
+                line = chunk[start:nl]
+            if len(line) > self._limit:
+                out.append(b"#" if _is_comment(line) else None)
+            else:
+                out.append(line)
+            start = nl + 1
+        return out
+
+    def finish(self) -> list[bytes | None]:
+        """The last line when the data ends without a newline."""
+        if self._skipping:
+            self._skipping = False
+            return [b"#"]
+        if not self._buf:
+            return []
+        line = bytes(self._buf)
+        self._buf.clear()
+        return [line]
 
 
 class EvemuParser:
-    """Line-by-line parser; `feed_line` returns the event on an `E:` line, else None."""
+    """Line-by-line parser; `feed_line` returns the event on an `E:` line, else None.
+
+    Every field is checked against the kernel's own limits (u16 ids, s32 absinfo, EV_MAX,
+    ABS_MAX, KEY_MAX); a problem is an `EvemuError` "FILE:LINE: problem". Event values outside
+    s32 are clamped (the kernel cannot deliver them) and counted in `values_clamped`."""
 
     def __init__(self, name: str) -> None:
         self.name = name
         self.device = EvemuDevice()
         self.line_no = 0
         self.header_done = False
+        self.values_clamped = 0
+        self.first_clamp: str | None = None
         self._seen_n = False
         self._seen_i = False
         self._b_lines: dict[int, int] = {}
@@ -321,9 +437,22 @@ class EvemuParser:
             raise self._error("no 'I:' line (bus vendor product version) before the events")
         self.header_done = True
 
+    def feed_raw(self, raw: bytes | None) -> RecordedEvent | None:
+        """One line as `_LineSplitter` gives it (None: a line over the length limit)."""
+        if raw is None:
+            self.line_no += 1
+            raise self._error(
+                f"line longer than {MAX_LINE_BYTES // 1024} KiB (not an evemu recording?)"
+            )
+        return self.feed_line(raw.decode("utf-8", "replace"))
+
     def feed_line(self, line: str) -> RecordedEvent | None:
         self.line_no += 1
         text = line.rstrip("\r\n")
+        if len(text) > MAX_LINE_BYTES:
+            if text.lstrip().startswith("#"):
+                return None
+            raise self._error(f"line longer than {MAX_LINE_BYTES // 1024} KiB")
         if not text.strip():
             return None
         if text.startswith("#"):
@@ -342,34 +471,50 @@ class EvemuParser:
                 self.device.name = rest[1:] if rest.startswith(" ") else rest
                 self._seen_n = True
             elif prefix == "I":
-                bus, vendor, product, version = (_hex(t) for t in rest.split())
+                tokens = rest.split()
+                if len(tokens) != 4:
+                    raise self._error("'I:' needs: bus vendor product version (hex)")
+                bus, vendor, product, version = (
+                    _hex(t, what, 0xFFFF)
+                    for t, what in zip(tokens, ("bus", "vendor", "product", "version"), strict=True)
+                )
                 self.device.bustype, self.device.vendor = bus, vendor
                 self.device.product, self.device.version = product, version
                 self._seen_i = True
             elif prefix == "P":
-                for i, b in enumerate(_hex(t) for t in rest.split()):
-                    self._set_bits(self.device.props, self._p_lines * 8 + i, b)
+                for i, token in enumerate(rest.split()):
+                    self._set_bits(
+                        self.device.props,
+                        self._p_lines * 8 + i,
+                        _hex(token, "byte", 0xFF),
+                        _MAX_PROP,
+                        "property",
+                    )
                 self._p_lines += 1
             elif prefix == "B":
-                tokens = [_hex(t) for t in rest.split()]
+                tokens = rest.split()
                 if len(tokens) < 2:
                     raise self._error("'B:' needs a type and mask bytes")
-                ev_type, mask = tokens[0], tokens[1:]
+                ev_type = _hex(tokens[0], "event type", _EV_MAX)
+                mask = [_hex(t, "byte", 0xFF) for t in tokens[1:]]
                 n = self._b_lines.get(ev_type, 0)
                 self._b_lines[ev_type] = n + 1
                 if ev_type != EV_SYN:
                     codes = self.device.bits.setdefault(ev_type, set())
                     for i, b in enumerate(mask):
-                        self._set_bits(codes, n * 8 + i, b)
+                        self._set_bits(codes, n * 8 + i, b, _MAX_CODE, "event code")
                     if not codes:
                         del self.device.bits[ev_type]
             elif prefix == "A":
                 tokens = rest.split()
                 if len(tokens) not in (5, 6):
                     raise self._error("'A:' needs: code min max fuzz flat [resolution]")
-                code = _hex(tokens[0])
-                lo, hi, fuzz, flat = (int(t) for t in tokens[1:5])
-                res = int(tokens[5]) if len(tokens) == 6 else 0
+                code = _hex(tokens[0], "axis code", _ABS_MAX)
+                lo, hi, fuzz, flat = (
+                    _int(t, f"axis 0x{code:02x} {what}")
+                    for t, what in zip(tokens[1:5], ("min", "max", "fuzz", "flat"), strict=True)
+                )
+                res = _int(tokens[5], f"axis 0x{code:02x} resolution") if len(tokens) == 6 else 0
                 if lo > hi:
                     raise self._error(f"axis 0x{code:02x}: min {lo} > max {hi}")
                 self.device.absinfo[code] = (lo, hi, fuzz, flat, res)
@@ -380,11 +525,14 @@ class EvemuParser:
         except ValueError as exc:
             if isinstance(exc, EvemuError):
                 raise
-            raise self._error(f"bad number in {text[:60]!r} ({exc})") from exc
+            raise self._error(f"bad number in {text[:60]!r}: {exc}") from exc
         return None
 
-    @staticmethod
-    def _set_bits(target: set[int], byte_index: int, value: int) -> None:
+    def _set_bits(self, target: set[int], byte_index: int, value: int, limit: int, what: str):
+        if not value:
+            return
+        if byte_index * 8 + value.bit_length() - 1 > limit:
+            raise self._error(f"{what} bit beyond 0x{limit:x} set")
         for bit in range(8):
             if value & (1 << bit):
                 target.add(byte_index * 8 + bit)
@@ -398,33 +546,74 @@ class EvemuParser:
         stamp, ev_type, code, value = body
         sec_text, dot, usec_text = stamp.partition(".")
         if not dot:
-            raise self._error(f"event time {stamp!r} is not sec.usec")
-        return RecordedEvent(int(sec_text), int(usec_text), _hex(ev_type), _hex(code), int(value))
+            raise self._error(f"event time {stamp[:20]!r} is not sec.usec")
+        sec = _int(sec_text, "event time (s)", 0, MAX_EVENT_SEC)
+        usec = _int(usec_text, "event time (µs)", 0, 999_999)
+        raw, clamped = _clamped_int32(value)
+        if clamped:
+            self.values_clamped += 1
+            if self.first_clamp is None:
+                self.first_clamp = (
+                    f"{self.name}:{self.line_no}: event value {value[:24]} is outside the kernel's "
+                    f"32-bit range; clamped to {raw}"
+                )
+        return RecordedEvent(
+            sec, usec, _hex(ev_type, "event type", _EV_MAX), _hex(code, "event code", 0xFFFF), raw
+        )
 
 
-def parse_text(text: str, name: str = "<text>") -> tuple[EvemuDevice, list[RecordedEvent]]:
-    """Whole recording from a string."""
+def _parse_chunks(chunks: Iterable[bytes], name: str) -> tuple[EvemuDevice, list[RecordedEvent]]:
     parser = EvemuParser(name)
-    events = []
-    for line in text.splitlines():
-        ev = parser.feed_line(line)
+    splitter = _LineSplitter()
+    events: list[RecordedEvent] = []
+    for chunk in chunks:
+        for raw in splitter.feed(chunk):
+            ev = parser.feed_raw(raw)
+            if ev is not None:
+                events.append(ev)
+    for raw in splitter.finish():
+        ev = parser.feed_raw(raw)
         if ev is not None:
             events.append(ev)
     parser.finish_header()
+    if parser.first_clamp:
+        log.warning("%s (%d values clamped)", parser.first_clamp, parser.values_clamped)
     return parser.device, events
 
 
+def parse_text(text: str, name: str = "<text>") -> tuple[EvemuDevice, list[RecordedEvent]]:
+    """Whole recording from a string (the same limits as a file)."""
+    return _parse_chunks([text.encode("utf-8", "replace")], name)
+
+
 def parse_file(path: str | os.PathLike[str]) -> tuple[EvemuDevice, list[RecordedEvent]]:
-    with open(path, encoding="utf-8", errors="replace") as fp:
-        return parse_text(fp.read(), str(path))
+    """Whole recording from a regular file, read in chunks (linear time). Raises EvemuError
+    naming FILE:LINE, or OSError naming the file."""
+    name = str(path)
+    with open(path, "rb") as fp:
+        if not stat.S_ISREG(os.fstat(fp.fileno()).st_mode):
+            raise OSError(errno.EINVAL, f"evemu recording {name}: not a regular file")
+        return _parse_chunks(iter(lambda: fp.read(_FILE_CHUNK), b""), name)
 
 
 class EvemuSource:
-    """Replays a recording (file, FIFO or pipe) as a source, at its recorded timing.
+    """Replays a recording (file, FIFO, pipe, socket or stdin) as a source.
 
-    `speed=None` replays as fast as possible (tests); `speed=2.0` twice as fast. On a pipe an
-    event goes out when it has arrived and its recorded time has come, whichever is later.
-    `loop=True` restarts a file at its end; otherwise read() raises SourceEnded."""
+    A regular file replays at its recorded timing from when replay starts (`speed=2.0` twice as
+    fast, `speed=None` as fast as possible); `loop=True` restarts it at its end, otherwise read()
+    raises SourceEnded. It is read lazily, a chunk at a time, so a huge file starts at once.
+
+    A stream is live input, so its timing is the arrival: an event is due at
+    `max(arrival, anchor + offset)`, where `anchor` (arrival − recorded time) moves earlier
+    whenever an event arrives earlier than it predicts: the stream's minimum lateness. The event
+    itself is one of those arrivals, so the due time is never later than its arrival: events
+    queued while the app started (the recorder ran first) go out at once as one backlog (the
+    latest state wins) and add no delay to the ones after. `lateness_ns()` says how late the
+    newest event came relative to that minimum (network or recorder jitter).
+
+    A malformed line met during replay ends the source: read() delivers the events before it,
+    then raises SourceEnded with the "FILE:LINE: problem" message (the loop reports the device
+    lost with it). read() never blocks and hands out at most MAX_EVENTS_PER_READ events."""
 
     def __init__(
         self,
@@ -437,20 +626,26 @@ class EvemuSource:
         header_timeout_s: float = 30.0,
         clock: Callable[[], int] = time.monotonic_ns,
     ) -> None:
-        if speed is not None and speed <= 0:
+        if speed is not None and not speed > 0:
             raise ValueError(f"{name}: replay speed must be > 0 (or None for as fast as possible)")
         self._fd = fd
         self._name = name
         self._speed = speed
         self._clock = clock
         self._stream = is_fifo_or_tty(fd)
+        if not self._stream and not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, f"{name}: not a regular file, pipe, FIFO or socket")
         self._loop = loop and not self._stream
         self._parser = EvemuParser(name)
-        self._buf = b""
+        self._lines = _LineSplitter()
         self._eof = False
         self._closed = False
-        self._pending: deque[tuple[RecordedEvent, int]] = deque()  # (event, arrival ns)
-        self._anchor: tuple[int, int] | None = None  # (monotonic ns, recorded ns)
+        self._error: EvemuError | None = None
+        self._clamp_reported = False
+        self._pending: deque[tuple[RecordedEvent, int]] = deque()  # (event, due or arrival ns)
+        self._anchor: tuple[int, int] | None = None  # file: (monotonic ns, recorded ns)
+        self._stream_anchor: int | None = None  # stream: min(arrival - recorded time)
+        self._lateness_ns = 0
         self.events_replayed = 0
         self.loops_done = 0
         self._read_header(header_timeout_s)
@@ -477,6 +672,8 @@ class EvemuSource:
                 if not ready:
                     continue
             self._pull()
+            if self._error is not None:
+                raise self._error  # a broken header: the source never opens
         if not self._parser.header_done:
             self._parser.finish_header()
 
@@ -497,45 +694,68 @@ class EvemuSource:
         return replace(info, axes=axes)
 
     def _pull(self, arrival: int | None = None) -> None:
-        """Read what is available and parse complete lines into the pending queue; `arrival` is
-        the time the data counts as arrived (the loop's wake-up time when read() pulls it)."""
-        if self._eof or self._closed:
+        """Read one chunk and parse its complete lines into the pending queue; `arrival` is the
+        time the data counts as arrived (the loop's wake-up time when read() pulls it)."""
+        if self._eof or self._closed or self._error is not None:
             return
         try:
-            chunk = os.read(self._fd, _READ_CHUNK)
+            chunk = os.read(self._fd, _READ_CHUNK if self._stream else _FILE_CHUNK)
         except BlockingIOError:
             return
         if arrival is None:
             arrival = self._clock()
         if not chunk:
             self._eof = True
-            if self._buf:
-                self._feed(self._buf.decode("utf-8", "replace"), arrival)
-                self._buf = b""
+            self._feed(self._lines.finish(), arrival)
             return
-        data = self._buf + chunk
-        *lines, self._buf = data.split(b"\n")
-        for raw in lines:
-            self._feed(raw.decode("utf-8", "replace"), arrival)
+        self._feed(self._lines.feed(chunk), arrival)
 
-    def _feed(self, line: str, arrival: int) -> None:
-        ev = self._parser.feed_line(line)
-        if ev is not None:
-            self._pending.append((ev, arrival))
+    def _feed(self, lines: list[bytes | None], arrival: int) -> None:
+        parser = self._parser
+        try:
+            for raw in lines:
+                ev = parser.feed_raw(raw)
+                if ev is not None:
+                    self._pending.append((ev, arrival))
+        except EvemuError as exc:
+            self._error = exc  # the events before it still play; read() then ends the source
+        if parser.first_clamp and not self._clamp_reported:
+            self._clamp_reported = True
+            log.warning("%s (further clamps not reported)", parser.first_clamp)
+
+    def _fill(self) -> None:
+        """A file: read on until an event is pending, the end, or 4 chunks (a huge comment block
+        is skipped over several calls, so one call never stalls the loop)."""
+        for _ in range(4):
+            if self._pending or self._eof or self._error is not None:
+                return
+            self._pull()
 
     def _due(self, ev: RecordedEvent, arrival: int) -> int:
+        if self._stream:
+            return self._stream_due(ev, arrival)
         if self._speed is None:
             return arrival
         if self._anchor is None:
-            # A pipe's first event plays when it arrived; a file starts when replay starts.
-            self._anchor = (arrival if self._stream else self._clock(), ev.t_ns)
+            self._anchor = (self._clock(), ev.t_ns)  # a file starts when replay starts
         mono0, rec0 = self._anchor
         return max(arrival, mono0 + int((ev.t_ns - rec0) / self._speed))
+
+    def _stream_due(self, ev: RecordedEvent, arrival: int) -> int:
+        lateness = arrival - ev.t_ns
+        if self._stream_anchor is None or lateness < self._stream_anchor:
+            self._stream_anchor = lateness  # arrived earlier than predicted: move the anchor
+        self._lateness_ns = lateness - self._stream_anchor
+        return max(arrival, self._stream_anchor + ev.t_ns)
+
+    def lateness_ns(self) -> int:
+        """A stream: how much later than the stream's earliest the newest event arrived."""
+        return self._lateness_ns
 
     def _restart(self) -> None:
         os.lseek(self._fd, 0, os.SEEK_SET)
         self._parser = EvemuParser(self._name)
-        self._buf = b""
+        self._lines = _LineSplitter()
         self._eof = False
         self._anchor = None
         self.loops_done += 1
@@ -543,7 +763,7 @@ class EvemuSource:
 
     # -- Source protocol ----------------------------------------------------------------
     def fileno(self) -> int | None:
-        if self._closed or not self._stream or self._eof:
+        if self._closed or not self._stream or self._eof or self._error is not None:
             return None
         return self._fd
 
@@ -551,22 +771,24 @@ class EvemuSource:
         if self._closed:
             return None
         if not self._pending and not self._stream:
-            self._pull()
+            self._fill()
         if self._pending:
             ev, arrival = self._pending[0]
             return self._due(ev, arrival)
-        if self._eof:
-            return 0  # read() now reports the end (or restarts a looped file)
+        if self._eof or self._error is not None or not self._stream:
+            return 0  # read() now reports the end (or goes on reading a long comment block)
         return None
 
     def read(self, now_ns: int) -> list[InputEvent]:
         if self._closed:
             raise SourceEnded(f"{self._name}: replay closed")
-        if self._stream or len(self._pending) < 64:
+        if self._stream:
             self._pull(now_ns)
+        elif len(self._pending) < MAX_EVENTS_PER_READ:
+            self._fill()
         out: list[InputEvent] = []
         pending = self._pending
-        while pending:
+        while pending and len(out) < MAX_EVENTS_PER_READ:
             ev, arrival = pending[0]
             if self._due(ev, arrival) > now_ns:
                 break
@@ -576,14 +798,21 @@ class EvemuSource:
             elif ev.type == EV_KEY:
                 self._keys[ev.code] = 1 if ev.value else 0
             out.append(InputEvent(ev.type, ev.code, ev.value, now_ns, ev.t_ns))
-            if not pending and not self._eof and not self._stream:
-                self._pull(now_ns)
+            if not pending and not self._stream:
+                self._fill()
         self.events_replayed += len(out)
-        if not out and not pending and self._eof:
-            if self._loop and self.events_replayed:
-                self._restart()
-                return out
-            raise SourceEnded(f"{self._name}: recording ended after {self.events_replayed} events")
+        if not out and not pending:
+            if self._error is not None:
+                raise SourceEnded(
+                    f"{self._error} (replay stopped after {self.events_replayed} events)"
+                )
+            if self._eof:
+                if self._loop and self.events_replayed:
+                    self._restart()
+                    return out
+                raise SourceEnded(
+                    f"{self._name}: recording ended after {self.events_replayed} events"
+                )
         return out
 
     def current_state(self) -> dict[int, int]:
@@ -605,7 +834,8 @@ class EvemuSource:
 def open_evemu_source(
     path: str, *, speed: float | None = 1.0, loop: bool = False, **kwargs: object
 ) -> EvemuSource:
-    """Replay `path` ('-' = stdin, a FIFO, or a file). Raises OSError / EvemuError naming it."""
+    """Replay `path` ('-' = stdin, a FIFO, a socket or a regular file). Raises OSError /
+    EvemuError naming it (a directory or block device is refused, not read)."""
     if path == "-":
         fd = os.dup(0)
         name = "stdin"
