@@ -788,6 +788,8 @@ class EvemuSource:
             self._fill()
         out: list[InputEvent] = []
         pending = self._pending
+        if self._anchor is None and pending and not self._stream:
+            self._anchor = (now_ns, pending[0][0].t_ns)  # replay starts with the first read
         while pending and len(out) < MAX_EVENTS_PER_READ:
             ev, arrival = pending[0]
             if self._due(ev, arrival) > now_ns:

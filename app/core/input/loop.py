@@ -404,7 +404,7 @@ class InputLoop:
         try:
             events = source.read(now)
         except SourceEnded as exc:
-            self._lose(tracked, str(exc), now)
+            self._lose(tracked, str(exc.strerror or exc), now)  # the message, no "[Errno 61]"
             return
         except OSError as exc:
             self._lose(tracked, f"read failed: {exc.strerror or exc} (errno {exc.errno})", now)
@@ -517,12 +517,19 @@ class InputLoop:
                 return True
         return False
 
+    @staticmethod
+    def _silent_since(tracked: _Tracked) -> int:
+        """When the device's unexpected silence began: a timed source (a recording) that has its
+        next event scheduled later is silent by its schedule until then, not stale."""
+        due = tracked.source.next_due_ns()
+        return max(tracked.last_report_ns, due or 0)
+
     def _next_stale_deadline(self) -> int | None:
         best = None
         for tracked in self._tracked.values():
             if tracked.stale or not tracked.centred:
                 continue
-            due = tracked.last_report_ns + self._stale_after_ns
+            due = self._silent_since(tracked) + self._stale_after_ns
             if best is None or due < best:
                 best = due
         return best
@@ -531,7 +538,7 @@ class InputLoop:
         for tracked in list(self._tracked.values()):
             if tracked.stale or not tracked.centred:
                 continue
-            if now - tracked.last_report_ns <= self._stale_after_ns:
+            if now - self._silent_since(tracked) <= self._stale_after_ns:
                 continue
             if self._off_centre(tracked):
                 tracked.stale = True
