@@ -33,7 +33,7 @@ from evdev import AbsInfo
 
 from app.core.processing.profiles import AxisConfig, FilterConfig, MatchRule, Profile, save_profile
 from app.core.types import AxisInfo, DeviceIdentity, DeviceInfo, DeviceKind, SafetyState
-from benchmarks._wire import report_bytes
+from benchmarks._wire import evemu_report_bytes, report_bytes
 
 REPO = Path(__file__).resolve().parent.parent
 RESULTS_DIR = REPO / "benchmarks" / "results"
@@ -87,6 +87,44 @@ class PipeInputDevice:
     def send_value(self, value: int, code: int = ABS_X) -> None:
         """One report from this process (neutral before engaging; not the measured input)."""
         os.write(self.writer_fd, report_bytes(value, code))
+
+
+class EvemuPipe:
+    """The read end of a pipe an `evemu-record` writes into (`ssh pi evemu-record ... |`): the
+    app reads it with `EvemuSource` as it reads `--source evemu:-`. `epoch_ns` is when the
+    recorder started (CLOCK_MONOTONIC): its event times count from there."""
+
+    def __init__(self, epoch_ns: int) -> None:
+        self.fd, self.writer_fd = os.pipe()
+        self.epoch_ns = epoch_ns
+        self._closed = False
+
+    def writer_args(self) -> list[str]:
+        return ["--evemu-epoch-ns", str(self.epoch_ns)]
+
+    def write_header(self, info: DeviceInfo) -> None:
+        from app.core.input import evemu
+
+        text = evemu.format_description(evemu.device_from_info(info), ["benchmark recorder"])
+        os.write(self.writer_fd, (text + "#      Waiting for events      #\n").encode())
+
+    def send_value(self, value: int, code: int = ABS_X) -> None:
+        """One report from this process (the neutral before engaging)."""
+        os.write(self.writer_fd, evemu_report_bytes(value, self.epoch_ns, code))
+
+    def rest_report(self, t_ns: int) -> bytes:
+        """Every axis at rest in one report: evemu records no starting state, so the recorder's
+        first report is what tells the app where the axes are."""
+        sec, rem = divmod(t_ns, 1_000_000_000)
+        stamp = f"{sec}.{rem // 1000:06d}"
+        rest = ((ABS_X, CENTRE), (ABS_Y, CENTRE), (ABS_RZ, 128), (ABS_THROTTLE, 0))
+        lines = [f"E: {stamp} 0003 {code:04x} {value:04d}\n" for code, value in rest]
+        return "".join([*lines, f"E: {stamp} 0000 0000 0000\n"]).encode()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            os.close(self.writer_fd)  # the reader's source owns and closes `fd`
 
 
 def bench_device_info() -> DeviceInfo:
@@ -170,9 +208,10 @@ class UdpVehicle:
 class EventWriter:
     """The `writer` process of _wire.py, writing into a device's pipe."""
 
-    def __init__(self, device: PipeInputDevice, plan: dict) -> None:
+    def __init__(self, device: PipeInputDevice | EvemuPipe, plan: dict) -> None:
         fd, self._log = tempfile.mkstemp(prefix="mc-bench-writes-", suffix=".bin")
         os.close(fd)
+        extra = device.writer_args() if isinstance(device, EvemuPipe) else []
         self._proc = subprocess.Popen(
             [
                 sys.executable,
@@ -184,6 +223,7 @@ class EventWriter:
                 json.dumps(plan),
                 "--out",
                 self._log,
+                *extra,
             ],
             pass_fds=(device.writer_fd,),
             stderr=subprocess.PIPE,
@@ -215,7 +255,9 @@ class CoreRun:
     thread: threading.Thread | None
 
 
-def engage(core: Any, device: PipeInputDevice, timeout_s: float = 8.0, pump: Any = None) -> None:
+def engage(
+    core: Any, device: PipeInputDevice | EvemuPipe, timeout_s: float = 8.0, pump: Any = None
+) -> None:
     """Neutral report, then engage; waits (pumping `pump()` if given, e.g. Qt events) until the
     arbiter says ENGAGED. Raises RuntimeError naming the refusal reason."""
     deadline = time.monotonic() + timeout_s
@@ -262,6 +304,70 @@ def headless_core(url: str, profile_path: Path, policy: dict[str, Any]) -> Itera
         if thread.is_alive():
             thread.join(timeout=2.0)
         core.stop()
+
+
+@contextmanager
+def headless_evemu_core(
+    url: str, profile_path: Path, policy: dict[str, Any], head_start_s: float | None
+) -> Iterator[CoreRun]:
+    """As `headless_core`, reading a live evemu stream from a pipe (`--source evemu:-`).
+
+    `head_start_s` = S: the recorder started S seconds before the app read the pipe; its
+    header and a report every 8 ms of those S seconds (stick at rest) wait in the pipe, as when
+    `ssh pi evemu-record | motion-cockpit bridge` starts the recorder first. None: the app
+    waits on the pipe first and the recorder starts 0.2 s later."""
+    from app.core.engine import CockpitCore, CoreConfig
+    from app.core.input.evemu import EvemuSource
+
+    config = CoreConfig(sources=[], mavlink=url, profile_paths=[profile_path], **policy)
+    core = CockpitCore(config)
+    core.start()
+    info = bench_device_info()
+    now = time.monotonic_ns()
+    device = EvemuPipe(now - int((head_start_s or 0.0) * 1e9))
+    opened: list[Any] = []
+    stop = threading.Event()
+    thread = threading.Thread(target=core.run_input, args=(stop,), name="input", daemon=True)
+    try:
+        if head_start_s is not None:
+            device.write_header(info)
+            os.write(device.writer_fd, device.rest_report(0))
+            period_ns = 8_000_000
+            for k in range(1, int(head_start_s * 1e9 / period_ns) + 1):
+                sec, rem = divmod(k * period_ns, 1_000_000_000)
+                stamp = f"{sec}.{rem // 1000:06d}"
+                os.write(
+                    device.writer_fd,
+                    f"E: {stamp} 0003 0000 {CENTRE:04d}\nE: {stamp} 0000 0000 0000\n".encode(),
+                )
+            opened.append(EvemuSource(device.fd, name="stdin", device_id="bench-stick"))
+        else:
+            opener = threading.Thread(
+                target=lambda: opened.append(
+                    EvemuSource(device.fd, name="stdin", device_id="bench-stick")
+                )
+            )
+            opener.start()
+            time.sleep(0.2)  # the app is up and waiting before the recorder starts
+            device.epoch_ns = time.monotonic_ns()
+            device.write_header(info)
+            os.write(device.writer_fd, device.rest_report(0))
+            opener.join(timeout=10.0)
+            if not opened:
+                raise RuntimeError("benchmark: the evemu source did not read the header")
+        core.add_source(opened[0])
+        thread.start()
+        engage(core, device)
+        yield CoreRun(core, device, stop, thread)  # type: ignore[arg-type]
+    finally:
+        stop.set()
+        core.wake()
+        if thread.is_alive():
+            thread.join(timeout=2.0)
+        core.stop()
+        device.close()
+        if not opened:
+            os.close(device.fd)
 
 
 class WindowSession:

@@ -3,7 +3,8 @@
 `writer`: plays the kernel. It writes real 24-byte `struct input_event` records (one ABS_X
 report plus its SYN_REPORT per `os.write`, as evdev delivers a HID report) into an inherited pipe
 fd on a schedule (ramps at a report rate, isolated steps after rest), and logs the
-`time.monotonic_ns()` taken just before each write.
+`time.monotonic_ns()` taken just before each write. With `--evemu-epoch-ns` it plays
+`evemu-record` on the far end of an ssh pipe instead: the same reports as `E:` text lines.
 
 `vehicle`: plays the drone. It listens on a loopback UDP port, answers every new peer with a
 MAVLink HEARTBEAT as a quadrotor (system 1, component 1) and again once a second, stamps every
@@ -43,16 +44,28 @@ def report_bytes(value: int, code: int = ABS_X) -> bytes:
     return EVENT.pack(sec, usec, EV_ABS, code, value) + EVENT.pack(sec, usec, EV_SYN, SYN_REPORT, 0)
 
 
+def evemu_report_bytes(value: int, epoch_ns: int, code: int = ABS_X) -> bytes:
+    """The same report as `evemu-record` prints it (`E:` lines, times since the recorder's
+    start at `epoch_ns` on CLOCK_MONOTONIC), for the evemu-stream scenario."""
+    sec, rem = divmod(max(0, time.monotonic_ns() - epoch_ns), 1_000_000_000)
+    stamp = f"{sec}.{rem // 1000:06d}"
+    return (
+        f"E: {stamp} 0003 {code:04x} {value:04d}\t# EV_ABS / ABS_X {value}\n"
+        f"E: {stamp} 0000 0000 0000\t# ------------ SYN_REPORT (0) ----------\n"
+    ).encode()
+
+
 def _sleep_until(due_ns: int) -> None:
     delay = due_ns - time.monotonic_ns()
     if delay > 0:
         time.sleep(delay / 1e9)
 
 
-def play(fd: int, plan: dict, records: array) -> int:
+def play(fd: int, plan: dict, records: array, encode=report_bytes) -> int:
     """Write the plan's segments to `fd`; append (t, value, direction, segment) per write.
     Returns the final value. Segments: ramp (rate_hz, step, duration_s, lo, hi), steps (count,
-    rest_ms [min, max], lo, hi, min_delta, seed), hold (duration_s)."""
+    rest_ms [min, max], lo, hi, min_delta, seed), hold (duration_s). `encode(value)` gives the
+    bytes of one report (kernel records by default)."""
     value = int(plan["start"])
     direction = 1
     monotonic_ns = time.monotonic_ns
@@ -74,7 +87,7 @@ def play(fd: int, plan: dict, records: array) -> int:
                     nxt = value + direction * step
                 value = nxt
                 _sleep_until(due)
-                data = report_bytes(value)
+                data = encode(value)
                 t = monotonic_ns()
                 write(fd, data)
                 records.extend((t, value, direction, index))
@@ -93,7 +106,7 @@ def play(fd: int, plan: dict, records: array) -> int:
                     target = rng.randint(lo, hi)
                 step_dir = 1 if target > value else -1
                 value = target
-                data = report_bytes(value)
+                data = encode(value)
                 t = monotonic_ns()
                 write(fd, data)
                 records.extend((t, value, step_dir, index))
@@ -102,11 +115,17 @@ def play(fd: int, plan: dict, records: array) -> int:
     return value
 
 
-def run_writer(fd: int, plan_text: str, out_path: str) -> int:
+def run_writer(fd: int, plan_text: str, out_path: str, evemu_epoch_ns: int | None = None) -> int:
     plan = json.loads(plan_text)
     records = array("q")
+    encode = report_bytes
+    if evemu_epoch_ns is not None:
+
+        def encode(value: int) -> bytes:
+            return evemu_report_bytes(value, evemu_epoch_ns)
+
     try:
-        play(fd, plan, records)
+        play(fd, plan, records, encode)
     except OSError as exc:
         print(f"writer: write to pipe fd {fd} failed: {exc}", file=sys.stderr)
         return 1
@@ -197,10 +216,15 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--fd", type=int, required=True)
     w.add_argument("--plan", required=True, help="JSON plan")
     w.add_argument("--out", required=True, help="file for the write log (int64 records)")
+    w.add_argument(
+        "--evemu-epoch-ns",
+        type=int,
+        help="write evemu-record text lines, times since this CLOCK_MONOTONIC instant",
+    )
     sub.add_parser("vehicle")
     args = parser.parse_args(argv)
     if args.role == "writer":
-        return run_writer(args.fd, args.plan, args.out)
+        return run_writer(args.fd, args.plan, args.out, args.evemu_epoch_ns)
     return run_vehicle()
 
 

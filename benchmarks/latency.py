@@ -10,7 +10,10 @@ the benchmark profile has no filter, no dead zone, no spike rejection and a line
 Policies compared in one run, interleaved round by round: on-change (the default, rate cap
 250 Hz, keepalive 50 Hz), fixed 50 Hz, and a QGroundControl-style fixed 25 Hz loop. Then, apart:
 the shipped default filter (1€) to show what filtering costs, and the default policy with the
-real main window alive (offscreen, its 60 Hz refresh reading the same core).
+real main window alive (offscreen, its 60 Hz refresh reading the same core). And the same steps
+over a live evemu stream (`ssh pi evemu-record ... | motion-cockpit bridge --source evemu:-`):
+the writer prints `E:` lines into a pipe that `EvemuSource` reads, with the recorder started 1 s
+and 0.5 s before the app (its queued start-up reports wait in the pipe) or after it.
 
 Run: python benchmarks/latency.py [--quick] [--json PATH] [--no-gui]. It measures; it never
 changes the app's defaults, and a missed target is printed as missed.
@@ -43,6 +46,13 @@ POLICIES: dict[str, dict[str, Any]] = {
     "on-change-no-keepalive": {"send_mode": "on-change", "rate_cap_hz": 250.0, "keepalive_hz": 0.0},
 }
 SCENARIOS = ("ramp-1k", "ramp-125", "steps")
+# evemu-stream runs: how long the recorder ran before the app read the pipe (None: after it).
+EVEMU_STREAMS: dict[str, float | None] = {
+    "evemu, recorder 1 s before": 1.0,
+    "evemu, recorder 0.5 s before": 0.5,
+    "evemu, recorder after": None,
+}
+EVEMU_TARGET_MS = 0.5  # steps p50 over an evemu stream: within this of the evdev path
 _SEGMENT_SCENARIO = {0: "ramp-1k", 2: "ramp-125", 4: "steps"}
 RAMP_LO, RAMP_HI = 12, 1011
 STEP_LO, STEP_HI, STEP_MIN_DELTA = 312, 712, 10
@@ -239,6 +249,22 @@ def run_headless(
     return writes, t_end, _link_view(stats)
 
 
+def run_evemu_stream(
+    vehicle: h.UdpVehicle,
+    profile_path: Path,
+    policy: dict[str, Any],
+    plan: dict,
+    head_start_s: float | None,
+) -> tuple[np.ndarray, int, dict[str, Any]]:
+    with h.headless_evemu_core(vehicle.url, profile_path, policy, head_start_s) as run:
+        writer = h.EventWriter(run.device, plan)
+        writes = writer.wait()
+        time.sleep(0.1)  # the last deferred send
+        t_end = time.monotonic_ns()
+        stats = run.core.link.stats()
+    return writes, t_end, _link_view(stats)
+
+
 def run_with_gui(
     vehicle: h.UdpVehicle, profile_path: Path, policy: dict[str, Any], plan: dict
 ) -> tuple[np.ndarray, int, dict[str, Any]]:
@@ -346,6 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     extra: dict[str, dict[str, Any]] = {}
     extra_views: dict[str, dict[str, Any]] = {}
     gui_error: str | None = None
+    evemu_runs: dict[str, list[tuple[np.ndarray, int]]] = {}
+    evemu_views: dict[str, list[dict[str, Any]]] = {}
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="mc-bench-") as tmp:
         plain = h.bench_profile()
@@ -366,6 +394,14 @@ def main(argv: list[str] | None = None) -> int:
                     link_views[name].append(view)
                     extra.setdefault(f"_{name}", []).append((writes, t_end))
                     print(f"round {r + 1}/{rounds} {name}: {writes.shape[0]} reports", flush=True)
+                for k, (name, head_start) in enumerate(EVEMU_STREAMS.items()):
+                    plan = make_plan(ramp_s, steps_s, seed=100 * r + 50 + k, scenarios=("steps",))
+                    writes, t_end, view = run_evemu_stream(
+                        vehicle, plain_path, POLICIES["on-change"], plan, head_start
+                    )
+                    evemu_runs.setdefault(name, []).append((writes, t_end))
+                    evemu_views.setdefault(name, []).append(view)
+                    print(f"round {r + 1}/{rounds} {name}: {writes.shape[0]} steps", flush=True)
             plan = make_plan(ramp_s, steps_s, seed=7, scenarios=("ramp-1k", "steps"))
             writes, t_end, view = run_headless(vehicle, filtered_path, POLICIES["on-change"], plan)
             extra["_filtered"] = [(writes, t_end)]
@@ -391,6 +427,16 @@ def main(argv: list[str] | None = None) -> int:
             for writes, t_end in extra[f"_{key}"]:
                 _merge(part, analyse(writes, datagrams, table, t_end, cap_ns))
             side[key] = {**_finish(part), "link": extra_views[key]}
+    evemu_results: dict[str, Any] = {}
+    for name, runs in evemu_runs.items():
+        part = {}
+        for writes, t_end in runs:
+            _merge(part, analyse(writes, datagrams, table, t_end, cap_ns))
+        evemu_results[name] = {
+            **_finish(part),
+            "recorder_head_start_s": EVEMU_STREAMS[name],
+            "link": evemu_views[name],
+        }
     data = {
         "benchmark": "latency",
         "quick": args.quick,
@@ -416,10 +462,11 @@ def main(argv: list[str] | None = None) -> int:
         "gui_error": gui_error,
         "policies": results,
         "link_stats": link_views,
+        "evemu_stream": evemu_results,
         **side,
     }
     data["ratios"] = _ratios(results)
-    data["targets"] = _targets(results, side)
+    data["targets"] = _targets(results, side, evemu_results)
     path = h.write_json(data, args.json, "latency")
     _print(data)
     print(f"\nwrote {path}")
@@ -442,7 +489,9 @@ def _ratios(results: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _targets(results: dict[str, Any], side: dict[str, Any]) -> list[dict[str, Any]]:
+def _targets(
+    results: dict[str, Any], side: dict[str, Any], evemu_results: dict[str, Any]
+) -> list[dict[str, Any]]:
     base = results["on-change"]
     cap_ms = 1000.0 / POLICIES["on-change"]["rate_cap_hz"]
     out = []
@@ -469,6 +518,16 @@ def _targets(results: dict[str, Any], side: dict[str, Any]) -> list[dict[str, An
             "≥ 20×",
             ratio,
             None if ratio is None else ratio >= 20.0,
+        )
+    evdev_p50 = base.get("steps", {}).get("p50_ms")
+    for name, res in evemu_results.items():
+        p50 = res.get("steps", {}).get("p50_ms")
+        diff = None if p50 is None or evdev_p50 is None else p50 - evdev_p50
+        add(
+            f"steps p50, {name}, minus evdev (on-change)",
+            f"≤ {EVEMU_TARGET_MS:g} ms",
+            diff,
+            None if diff is None else diff <= EVEMU_TARGET_MS,
         )
     gui = side.get("gui")
     if gui is not None:
@@ -517,6 +576,8 @@ def _print(data: dict[str, Any]) -> None:
     for key, label in (("filtered", "1€ shipped"), ("gui", "on-change+GUI")):
         if key in data:
             rows += _rows(label, data[key])
+    for name, res in data.get("evemu_stream", {}).items():
+        rows += _rows(name, res)
     headers = ["policy", "scenario", "n", "p50 ms", "p99 ms", "max ms", "mean ms"]
     headers += ["age p50", "age p99"]
     h.print_table(

@@ -4,8 +4,12 @@ The format (evemu 1.3): `# ` comments, `N:` name, `I:` bus vendor product versio
 property bytes, `B:` event-code bitmask bytes per type, `A:` code min max fuzz flat resolution,
 then `E: sec.usec type code value` lines. A replayed recording presents the recorded device's
 identity and absinfo, so profiles match it as they match the real device. The parser is
-incremental: it also replays a pipe written in real time (`ssh pi evemu-record ... |`).
-Never imports Qt; `EvemuSource.read()` never blocks.
+incremental: it also replays a pipe written in real time (`ssh pi evemu-record ... |`), where an
+event plays at its arrival (see `EvemuSource`).
+
+The reader states its limits (docs/input-devices.md "Limits of the evemu reader"): linear time,
+lines up to MAX_LINE_BYTES, every number within the kernel's types; a problem is an EvemuError
+"FILE:LINE: problem" and nothing else. Never imports Qt; `EvemuSource.read()` never blocks.
 """
 
 from __future__ import annotations
