@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +106,27 @@ def test_latency_quick_writes_expected_keys(tmp_path):
     assert data["gui"]["link"]["gui_refreshes"] > 10
     assert set(data["ratios"]) == {"ramp-1k", "ramp-125", "steps"}
     assert {t["target"] for t in data["targets"]} >= {"isolated steps p99 (on-change)"}
+    # The evemu-stream runs: steps reach the wire (the old anchor held them ~1 s: none did).
+    assert set(data["evemu_stream"]) == set(latency_bench.EVEMU_STREAMS)
+    for name, res in data["evemu_stream"].items():
+        assert res["steps"]["steps_written"] > 0 and res["steps"]["n"] > 0, name
+        assert res["link"][0]["frames_sent"] > 0
+    evemu_targets = [t for t in data["targets"] if "evemu" in t["target"]]
+    assert len(evemu_targets) == len(latency_bench.EVEMU_STREAMS)
+
+
+def test_the_evemu_writer_prints_lines_the_app_reads_with_the_recorders_times():
+    from app.core.input import evemu
+    from benchmarks._wire import evemu_report_bytes
+
+    epoch = time.monotonic_ns() - 2_500_000_000  # the recorder started 2.5 s ago
+    parser = evemu.EvemuParser("wire")
+    parser.feed_line("N: bench")
+    parser.feed_line("I: 0003 1209 be7c 0001")
+    lines = evemu_report_bytes(700, epoch).decode().splitlines()
+    events = [parser.feed_line(line) for line in lines]
+    assert [(e.type, e.code, e.value) for e in events] == [(3, 0, 700), (0, 0, 0)]
+    assert 2.5 <= events[0].t_ns / 1e9 < 2.5 + 5.0
 
 
 # ------------------------------------------------------------------ the analysis itself

@@ -272,6 +272,35 @@ def test_a_burst_of_events_is_handed_out_in_bounded_reads(tmp_path):
     src.close()
 
 
+def test_a_huge_stream_backlog_is_read_in_bounded_memory():
+    # `cat big.evemu | motion-cockpit ...`: 4 MB arrive at once; the reader must not queue them
+    # all (it reads on as it hands them out, at most MAX_EVENTS_PER_READ a read).
+    r, w = os.pipe()
+    data = (header() + report(0.0, 600) * 80_000).encode()
+
+    def write_all() -> None:
+        with os.fdopen(w, "wb") as fp:
+            fp.write(data)
+
+    writer = threading.Thread(target=write_all)
+    writer.start()
+    src = EvemuSource(r, name="pipe")
+    delivered, most_queued = 0, 0
+    deadline = time.monotonic() + 30.0
+    try:
+        while time.monotonic() < deadline:
+            try:
+                delivered += len(src.read(time.monotonic_ns()))
+            except SourceEnded:
+                break
+            most_queued = max(most_queued, len(src._pending))
+    finally:
+        writer.join()
+        src.close()
+    assert delivered == 160_000
+    assert most_queued < MAX_EVENTS_PER_READ + 4000  # + one 64 KiB chunk of lines
+
+
 def test_a_million_events_with_duration_stop_on_time(tmp_path):
     path = tmp_path / "million.evemu"
     with open(path, "w") as fp:

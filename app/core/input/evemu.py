@@ -787,8 +787,9 @@ class EvemuSource:
         if self._closed:
             raise SourceEnded(f"{self._name}: replay closed")
         if self._stream:
-            self._pull(now_ns)
-        elif len(self._pending) < MAX_EVENTS_PER_READ:
+            if len(self._pending) < MAX_EVENTS_PER_READ:  # a huge backlog: bounded memory
+                self._pull(now_ns)
+        else:
             self._fill()
         out: list[InputEvent] = []
         pending = self._pending
