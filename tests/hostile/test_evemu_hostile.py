@@ -180,6 +180,7 @@ def test_an_event_value_of_10e400_is_clamped_to_int32_and_reported_once(caplog):
     assert "3 values clamped" in warnings[0]
 
 
+@pytest.mark.slow
 def test_the_app_replays_its_own_log_of_a_recording_with_a_10e400_value(tmp_path):
     path = tmp_path / "huge-value.evemu"
     body = "".join(report(i * 0.01, 512) for i in range(20))
@@ -301,6 +302,7 @@ def test_a_huge_stream_backlog_is_read_in_bounded_memory():
     assert most_queued < MAX_EVENTS_PER_READ + 4000  # + one 64 KiB chunk of lines
 
 
+@pytest.mark.slow
 def test_a_million_events_with_duration_stop_on_time(tmp_path):
     path = tmp_path / "million.evemu"
     with open(path, "w") as fp:
