@@ -257,6 +257,31 @@ def test_a_problem_after_the_first_chunk_ends_the_source_with_its_message_no_tra
     assert len(mentions) == 1
 
 
+@pytest.mark.parametrize("kind", ["file", "pipe"])
+def test_a_problem_right_after_the_header_still_opens_and_plays_what_came_before(tmp_path, kind):
+    # All of it in the first chunk the source reads while opening (the recorder ran first).
+    data = (header() + report(0.0, 300) + report(0.01, 301)).encode() + BAD_TAILS["parse error"]
+    bad_line = data.count(b"\n")
+    if kind == "file":
+        path = tmp_path / "early.evemu"
+        path.write_bytes(data)
+        name = str(path)
+        src = evemu.open_evemu_source(name, speed=None)
+    else:
+        r, w = os.pipe()
+        os.write(w, data)
+        os.close(w)
+        name = "pipe"
+        src = EvemuSource(r, name=name)
+    values = []
+    with pytest.raises(SourceEnded) as ended:
+        for _ in range(100):
+            values += [e.value for e in src.read(time.monotonic_ns()) if e.type == EV_ABS]
+    src.close()
+    assert values == [300, 301]
+    assert ended.value.strerror.startswith(f"{name}:{bad_line}: 'E:' needs"), ended.value
+
+
 # ------------------------------------------------------------------ size and timing
 def test_a_burst_of_events_is_handed_out_in_bounded_reads(tmp_path):
     path = tmp_path / "burst.evemu"

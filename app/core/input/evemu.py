@@ -676,8 +676,9 @@ class EvemuSource:
                 if not ready:
                     continue
             self._pull()
-            if self._error is not None:
+            if self._error is not None and not self._parser.header_done:
                 raise self._error  # a broken header: the source never opens
+        # A problem after the header in the same chunk is read()'s: the events before it play.
         if not self._parser.header_done:
             self._parser.finish_header()
 
