@@ -370,7 +370,7 @@ def test_a_live_stream_that_goes_silent_off_centre_is_still_stale():
 # ------------------------------------------------------------------ fuzzing
 ERROR_RX = re.compile(r"^fuzz\.evemu:\d+: ")
 FUZZ = settings(
-    max_examples=150,
+    max_examples=300,
     deadline=2000,  # ms per example: a hang or a quadratic blow-up fails here
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
@@ -481,3 +481,26 @@ def test_fuzz_replaying_wrong_text_ends_cleanly(lines):
                         assert INT32_MIN <= ev.value <= INT32_MAX
         finally:
             src.close()
+
+
+@FUZZ
+@given(data=st.binary(max_size=3000), with_header=st.booleans())
+def test_fuzz_a_stream_of_arbitrary_bytes_ends_cleanly(data, with_header):
+    # The live path: whatever arrives on a pipe, the source opens or refuses with EvemuError,
+    # and a replay ends with SourceEnded; never another exception.
+    r, w = os.pipe()
+    os.write(w, (header().encode() if with_header else b"") + data)
+    os.close(w)
+    try:
+        src = EvemuSource(r, name="fuzz.evemu", header_timeout_s=5.0)
+    except EvemuError as exc:
+        os.close(r)
+        assert ERROR_RX.match(str(exc)), str(exc)
+        return
+    try:
+        with pytest.raises(SourceEnded):
+            for _ in range(1000):
+                for ev in src.read(time.monotonic_ns()):
+                    assert INT32_MIN <= ev.value <= INT32_MAX
+    finally:
+        src.close()
