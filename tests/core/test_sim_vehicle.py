@@ -5,12 +5,34 @@ from __future__ import annotations
 
 import math
 import socket
+import struct
 import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from app.core.sim.vehicle import ALTCTL, LAND, STABILIZED, SimParams, SimVehicle, SimVehicleModel
+from app.core.sim.vehicle import (
+    ALTCTL,
+    LAND,
+    LOITER,
+    POSCTL,
+    STABILIZED,
+    TAKEOFF,
+    SimParams,
+    SimVehicle,
+    SimVehicleModel,
+)
+
+NAN = float("nan")
+
+
+def wait_for(predicate, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return bool(predicate())
 
 
 def fly(model: SimVehicleModel, seconds: float, **sticks: float) -> None:
@@ -149,6 +171,55 @@ def test_deterministic_for_the_same_inputs():
     assert first.altitude > 0.5  # and it did something
 
 
+def test_posctl_holds_position_and_altitude_and_flies_by_velocity():
+    model = airborne()
+    model.set_pilot_input(0, 0, 0.5, 0)
+    assert model.set_mode(POSCTL)[0] == mavlink.MAV_RESULT_ACCEPTED
+    fly(model, 3.0, throttle=0.5)  # brake, then hold
+    held = model.snapshot()
+    fly(model, 3.0, throttle=0.5)
+    s = model.snapshot()
+    assert math.hypot(s.north - held.north, s.east - held.east) < 0.3
+    assert abs(s.altitude - held.altitude) < 0.3
+    fly(model, 4.0, pitch=0.5, throttle=0.5)  # half stick forward: about half of 5 m/s north
+    s = model.snapshot()
+    assert s.vn == pytest.approx(2.5, abs=0.5) and abs(s.ve) < 0.3
+    assert s.pitch < 0  # nose down to go forward
+
+
+def test_takeoff_climbs_to_the_takeoff_altitude_then_holds():
+    model = SimVehicleModel()
+    result, text = model.takeoff(3.0)
+    assert result == mavlink.MAV_RESULT_DENIED and "not armed" in text
+    model.arm()
+    assert model.takeoff(3.0)[0] == mavlink.MAV_RESULT_ACCEPTED and model.mode == TAKEOFF
+    for _ in range(1000):  # no pilot input needed: an automatic mode
+        model.step(0.02)
+        if model.mode == LOITER:
+            break
+    assert model.mode == LOITER
+    assert any("Takeoff complete" in t for _s, t in model.pop_messages())
+    for _ in range(150):
+        model.step(0.02)
+    assert model.snapshot().altitude == pytest.approx(3.0, abs=0.25)
+
+
+def test_disarmed_by_landing_only_with_the_throttle_low():
+    model = airborne(2.0)
+    for _ in range(300):  # down with the throttle a little below hover
+        fly(model, 0.1, throttle=0.45)
+        if model.landed:
+            break
+    fly(model, 3.0, throttle=0.45)  # sitting there with the throttle mid-low
+    assert model.landed and model.armed  # PX4 does not call it landed with throttle up
+    fly(model, 1.0, throttle=0.1)
+    assert model.armed  # 2 s COM_DISARM_LAND not over yet
+    fly(model, 1.5, throttle=0.1)
+    assert not model.armed
+    texts = [t for _s, t in model.pop_messages()]
+    assert texts[-2:] == ["Landing detected", "Disarmed by landing"]
+
+
 # ---------------------------------------------------------------------- MAVLink endpoint
 
 
@@ -228,20 +299,39 @@ def test_endpoint_sends_px4_quadrotor_heartbeat_and_telemetry_in_mavlink2(sim, g
     assert imu and imu[-1].zacc == pytest.approx(-9.81, abs=0.05)
 
 
-def test_manual_control_filtering_like_a_real_autopilot(sim, gcs):
+def test_manual_control_filtering_like_px4_any_sender_aimed_at_it(sim, gcs):
     mav = gcs.mav
     gcs.send(mav.manual_control_encode(1, 0, 0, 300, 0, 0))
-    stranger = RawGcs(sim.address[1], system_id=254)
-    stranger.send(stranger.mav.manual_control_encode(1, 0, 0, 900, 0, 0))
+    mavsdk = RawGcs(sim.address[1], system_id=245)  # MAVSDK's default system id
+    mavsdk.send(mavsdk.mav.manual_control_encode(1, 0, 0, 400, 0, 0))
     gcs.send(mav.manual_control_encode(2, 0, 0, 900, 0, 0))  # wrong target
     gcs.send(mav.manual_control_encode(1, 0, 0, -100, 0, 0))  # negative z: dropped whole
-    time.sleep(0.2)
-    stranger.close()
+    assert wait_for(lambda: sim.counters.manual_control_negative_z == 1)
+    mavsdk.close()
     counters = sim.counters
-    assert counters.manual_control == 1
-    assert counters.manual_control_ignored == 2
-    assert counters.manual_control_negative_z == 1
-    assert sim.state() is not None and sim.model.pilot.throttle == pytest.approx(0.3)
+    assert counters.manual_control == 2
+    assert counters.manual_control_ignored == 1
+    assert counters.last_sender == (255, 190)
+    assert sim.model.pilot.throttle == pytest.approx(0.4)
+
+
+def test_manual_control_filtering_like_ardupilot_only_its_gcs():
+    vehicle = SimVehicle("udpin:127.0.0.1:0", autopilot="ardupilot").start()
+    gcs = RawGcs(vehicle.address[1])
+    stranger = RawGcs(vehicle.address[1], system_id=245)
+    try:
+        gcs.send(gcs.mav.manual_control_encode(1, 0, 0, 300, 0, 0))
+        stranger.send(stranger.mav.manual_control_encode(1, 0, 0, 900, 0, 0))
+        gcs.send(gcs.mav.manual_control_encode(2, 0, 0, 900, 0, 0))  # wrong target
+        assert wait_for(lambda: vehicle.counters.manual_control_ignored == 2)
+        assert vehicle.counters.manual_control == 1
+        assert vehicle.model.pilot.throttle == pytest.approx(0.3)
+        reasons = vehicle.counters.ignored_reasons
+        assert reasons == {"sender system 245 is not the GCS 255": 1, "target 2 is not system 1": 1}
+    finally:
+        gcs.close()
+        stranger.close()
+        vehicle.stop()
 
 
 def test_answers_what_gcs_tools_ask_at_connect(sim, gcs):
@@ -319,3 +409,257 @@ def test_garbage_does_not_disturb_the_endpoint(sim, gcs):
     time.sleep(0.2)
     assert sim.counters.bad_datagrams >= 2
     assert sim.counters.manual_control == 1
+
+
+# ---------------------------------------------------------------------- what PX4 answers
+
+
+def command(gcs: RawGcs, cmd: int, *params: float) -> None:
+    """COMMAND_LONG with the unused params NaN, as MAVSDK fills them."""
+    values = [*params, *([NAN] * (7 - len(params)))]
+    gcs.send(gcs.mav.command_long_encode(1, 1, cmd, 0, *values))
+
+
+def ack_for(gcs: RawGcs, cmd: int, seconds: float = 3.0):
+    found = gcs.collect(seconds, until=lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd)
+    acks = [m for m in of_type(found, "COMMAND_ACK") if m.command == cmd]
+    assert acks, f"no COMMAND_ACK for command {cmd}"
+    return acks[-1], found
+
+
+def test_nan_in_unused_params_is_unused_and_arm_disarm_are_acked(sim, gcs):
+    command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    ack, _ = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and sim.state().armed
+    assert (ack.target_system, ack.target_component) == (255, 190)
+    command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    ack, _ = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and not sim.state().armed
+
+
+def test_request_message_home_autopilot_version_and_unknown(sim, gcs):
+    command(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+    ack, found = ack_for(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE)
+    found += gcs.collect(0.5, until=lambda m: m.get_type() == "HOME_POSITION")
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    home = of_type(found, "HOME_POSITION")[0]
+    assert home.latitude == round(47.397742e7) and home.altitude == 488_000
+    command(gcs, mavlink.MAV_CMD_GET_HOME_POSITION)
+    ack, found = ack_for(gcs, mavlink.MAV_CMD_GET_HOME_POSITION)
+    found += gcs.collect(0.5, until=lambda m: m.get_type() == "HOME_POSITION")
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and of_type(found, "HOME_POSITION")
+    command(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    ack, found = ack_for(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE)
+    found += gcs.collect(0.5, until=lambda m: m.get_type() == "AUTOPILOT_VERSION")
+    version = of_type(found, "AUTOPILOT_VERSION")[0]
+    assert version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    assert not version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
+    command(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION)
+    ack, _ = ack_for(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE)
+    assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_protocol_version_is_answered(sim, gcs):
+    # pymavlink has no PROTOCOL_VERSION (id 300): check the frame by hand, CRC extra 217.
+    from pymavlink.mavutil import x25crc
+
+    command(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE, 300)
+    ack, _found = ack_for(gcs, mavlink.MAV_CMD_REQUEST_MESSAGE)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    gcs.collect(0.5, until=lambda m: m.get_type() == "UNKNOWN_300")
+    frames = [raw for raw in gcs.raw if raw[0] == 0xFD and raw[7:10] == b"\x2c\x01\x00"]
+    assert frames, "no PROTOCOL_VERSION frame"
+    frame = frames[0][: 10 + frames[0][1] + 2]
+    crc = x25crc(frame[1:-2])
+    crc.accumulate(bytes([217]))
+    assert struct.unpack("<H", frame[-2:])[0] == crc.crc
+    payload = frame[10:-2].ljust(22, b"\0")
+    assert struct.unpack_from("<HHH", payload) == (200, 100, 200)
+
+
+def test_takeoff_and_land_commands_then_disarmed_by_landing():
+    params = SimParams(land_speed=1.5, disarm_after_land_s=0.5)
+    vehicle = SimVehicle("udpin:127.0.0.1:0", params=params).start()
+    gcs = RawGcs(vehicle.address[1])
+    try:
+        command(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)
+        ack, _ = ack_for(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)
+        assert ack.result == mavlink.MAV_RESULT_DENIED  # disarmed: PX4 will not take off
+        command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+        command(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)  # all NaN: MIS_TAKEOFF_ALT (2.5 m)
+        ack, _ = ack_for(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        found = gcs.collect(
+            5.0,
+            until=lambda m: (
+                m.get_type() == "EXTENDED_SYS_STATE"
+                and m.landed_state == mavlink.MAV_LANDED_STATE_TAKEOFF
+            ),
+        )
+        assert of_type(found, "EXTENDED_SYS_STATE")
+        gcs.collect(10.0, until=lambda _m: vehicle.state().mode == LOITER)  # drains the socket
+        assert vehicle.state().mode == LOITER, vehicle.state()
+        assert vehicle.state().altitude == pytest.approx(2.5, abs=0.3)
+        command(gcs, mavlink.MAV_CMD_NAV_LAND)
+        ack, _ = ack_for(gcs, mavlink.MAV_CMD_NAV_LAND)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and vehicle.state().mode == LAND
+        found = gcs.collect(
+            10.0,
+            until=lambda m: m.get_type() == "STATUSTEXT" and m.text == "Disarmed by landing",
+        )
+        texts = [m.text for m in of_type(found, "STATUSTEXT")]
+        assert texts[-2:] == ["Landing detected", "Disarmed by landing"], texts
+        assert not vehicle.state().armed and vehicle.state().landed
+    finally:
+        gcs.close()
+        vehicle.stop()
+
+
+def test_px4_modes_by_do_set_mode_including_posctl(sim, gcs):
+    custom = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    for (main, sub), mode in {(3, 0): POSCTL, (2, 0): ALTCTL, (7, 0): STABILIZED}.items():
+        command(gcs, mavlink.MAV_CMD_DO_SET_MODE, custom, main, sub)
+        ack, _ = ack_for(gcs, mavlink.MAV_CMD_DO_SET_MODE)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and sim.state().mode == mode
+    command(gcs, mavlink.MAV_CMD_DO_SET_MODE, custom, 3)  # sub mode NaN: unused = 0
+    ack_for(gcs, mavlink.MAV_CMD_DO_SET_MODE)
+    beat = gcs.collect(
+        2.0, until=lambda m: m.get_type() == "HEARTBEAT" and (m.custom_mode >> 16) & 0xFF == 3
+    )[-1]
+    assert beat.get_type() == "HEARTBEAT"
+    assert beat.base_mode & mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+
+
+def test_long_statustext_arrives_in_chunks_like_px4(sim, gcs):
+    custom = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    command(gcs, mavlink.MAV_CMD_DO_SET_MODE, custom, 4, 4)  # AUTO.MISSION: not here
+    ack, found = ack_for(gcs, mavlink.MAV_CMD_DO_SET_MODE)
+    assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+    texts = of_type(found, "STATUSTEXT")
+    assert len(texts) >= 2 and len({m.id for m in texts}) == 1 and texts[0].id != 0
+    assert [m.chunk_seq for m in texts] == list(range(len(texts)))
+    whole = "".join(m.text for m in texts)
+    assert whole.startswith("Mode custom 4/4 not available here (use STABILIZED")
+    assert all(len(m.text) == 50 for m in texts[:-1]) and len(texts[-1].text) < 50
+
+
+def test_ping_is_answered(sim, gcs):
+    gcs.send(gcs.mav.ping_encode(123456789, 7, 0, 0))
+    found = gcs.collect(2.0, until=lambda m: m.get_type() == "PING")
+    ping = of_type(found, "PING")[0]
+    assert (ping.time_usec, ping.seq) == (123456789, 7)
+    assert (ping.target_system, ping.target_component) == (255, 190)
+
+
+def test_mavftp_gets_a_nak_so_clients_fall_back_at_once(sim, gcs):
+    # OpenFileRO (4) of MAVProxy's parameter file, seq 9, session 0.
+    name = b"@PARAM/param.pck"
+    header = struct.pack("<HBBBBBBI", 9, 0, 4, len(name), 0, 0, 0, 0)
+    payload = list(header + name) + [0] * (251 - 12 - len(name))
+    gcs.send(gcs.mav.file_transfer_protocol_encode(0, 1, 1, payload))
+    found = gcs.collect(2.0, until=lambda m: m.get_type() == "FILE_TRANSFER_PROTOCOL")
+    reply = of_type(found, "FILE_TRANSFER_PROTOCOL")[0]
+    seq, _session, opcode, size, req_opcode = struct.unpack("<HBBBB", bytes(reply.payload[:6]))
+    assert (seq, opcode, size, req_opcode) == (10, 129, 1, 4)  # NAK answering OpenFileRO
+    assert reply.payload[12] == 7  # ERR_UnknownCommand
+    assert (reply.target_system, reply.target_component) == (255, 190)
+
+
+def test_request_data_stream_sets_the_rates(sim, gcs):
+    gcs.send(gcs.mav.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_ALL, 2, 1))
+    gcs.collect(0.6)  # let the old, faster schedule run out
+    later = gcs.collect(2.0)
+    assert 2 <= len(of_type(later, "ATTITUDE")) <= 6  # 2 Hz now, not 50
+    assert of_type(later, "HEARTBEAT")  # not a stream: stays at 1 Hz
+    gcs.send(gcs.mav.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 0, 0))
+    gcs.collect(0.6)
+    assert not of_type(gcs.collect(1.5), "ATTITUDE")
+
+
+def test_parameters_encoded_bytewise_like_px4(sim, gcs):
+    gcs.send(gcs.mav.param_request_read_encode(1, 1, b"COM_RC_IN_MODE", -1))
+    found = gcs.collect(2.0, until=lambda m: m.get_type() == "PARAM_VALUE")
+    value = of_type(found, "PARAM_VALUE")[0]
+    assert value.param_type == mavlink.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", value.param_value))[0] == 1
+    four = struct.unpack("<f", struct.pack("<i", 4))[0]  # 4: manual control disabled
+    gcs.send(gcs.mav.param_set_encode(1, 1, b"COM_RC_IN_MODE", four, 6))
+    found = gcs.collect(2.0, until=lambda m: m.get_type() == "PARAM_VALUE")
+    assert struct.unpack("<i", struct.pack("<f", of_type(found, "PARAM_VALUE")[0].param_value))
+    assert sim.param("COM_RC_IN_MODE") == 4
+    gcs.send(gcs.mav.manual_control_encode(1, 0, 0, 300, 0, 0))
+    assert wait_for(lambda: sim.counters.manual_control_ignored == 1)  # PX4 ignores it now
+    gcs.send(gcs.mav.param_set_encode(1, 1, b"MIS_TAKEOFF_ALT", 4.0, 9))
+    found = gcs.collect(2.0, until=lambda m: m.get_type() == "PARAM_VALUE")
+    assert of_type(found, "PARAM_VALUE")[0].param_value == pytest.approx(4.0)
+    assert sim.model.p.takeoff_alt_m == pytest.approx(4.0)
+
+
+def test_streams_mavsdk_and_qgc_wait_for(sim, gcs):
+    messages = gcs.collect(2.5)
+    for name in (
+        "HOME_POSITION",
+        "GPS_RAW_INT",
+        "ALTITUDE",
+        "SYSTEM_TIME",
+        "RC_CHANNELS",
+        "EXTENDED_SYS_STATE",
+    ):
+        assert of_type(messages, name), name
+    status = of_type(messages, "SYS_STATUS")[-1]
+    wanted = (
+        mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+        | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+        | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    )
+    for bits in (
+        status.onboard_control_sensors_present,
+        status.onboard_control_sensors_enabled,
+        status.onboard_control_sensors_health,
+    ):
+        assert bits & wanted == wanted
+    landed = of_type(messages, "EXTENDED_SYS_STATE")[-1].landed_state
+    assert landed == mavlink.MAV_LANDED_STATE_ON_GROUND
+    assert of_type(messages, "GPS_RAW_INT")[-1].fix_type == mavlink.GPS_FIX_TYPE_3D_FIX
+
+
+def test_every_mission_type_and_unknown_command_int_answered(sim, gcs):
+    for mission_type in (0, 1, 2):
+        gcs.send(gcs.mav.mission_request_list_encode(1, 1, mission_type))
+    gcs.send(gcs.mav.command_int_encode(1, 1, 0, 31010, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+    found = gcs.collect(2.0, until=lambda m: m.get_type() == "COMMAND_ACK")
+    found += gcs.collect(0.3)
+    assert sorted(m.mission_type for m in of_type(found, "MISSION_COUNT")) == [0, 1, 2]
+    assert all(m.count == 0 for m in of_type(found, "MISSION_COUNT"))
+    ack = of_type(found, "COMMAND_ACK")[0]
+    assert (ack.command, ack.result) == (31010, mavlink.MAV_RESULT_UNSUPPORTED)
+
+
+def test_speaks_as_ardupilot_when_asked():
+    vehicle = SimVehicle("udpin:127.0.0.1:0", autopilot="ardupilot").start()
+    gcs = RawGcs(vehicle.address[1])
+    try:
+        gcs.heartbeat()
+        beat = gcs.collect(2.0, until=lambda m: m.get_type() == "HEARTBEAT")[-1]
+        assert beat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA and beat.custom_mode == 0
+        command(gcs, mavlink.MAV_CMD_DO_SET_MODE, 1, 2)  # ALT_HOLD
+        ack, found = ack_for(gcs, mavlink.MAV_CMD_DO_SET_MODE)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and vehicle.state().mode == ALTCTL
+        assert "Mode ALT_HOLD" in [m.text for m in of_type(found, "STATUSTEXT")]
+        gcs.send(gcs.mav.set_mode_encode(1, 1, 16))  # POSHOLD, reported as asked
+        ack_for(gcs, mavlink.MAV_CMD_DO_SET_MODE)
+        beat = gcs.collect(
+            2.0, until=lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 16
+        )[-1]
+        assert beat.get_type() == "HEARTBEAT" and vehicle.state().mode == POSCTL
+        gcs.send(gcs.mav.param_request_read_encode(1, 1, b"MAV_GCS_SYSID", -1))
+        found = gcs.collect(2.0, until=lambda m: m.get_type() == "PARAM_VALUE")
+        value = of_type(found, "PARAM_VALUE")[0]
+        assert value.param_value == 255.0  # C cast, not bytewise
+        assert value.param_type == mavlink.MAV_PARAM_TYPE_INT16
+    finally:
+        gcs.close()
+        vehicle.stop()
