@@ -71,3 +71,35 @@ def test_bad_connection_string_is_a_clear_error():
     assert proc.returncode == 2
     assert "expected udpin:HOST:PORT" in err
     assert "Traceback" not in err
+
+
+def test_udpout_vehicle_tells_the_client_to_listen_and_speaks_ardupilot_on_request():
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(0.2)
+    port = listener.getsockname()[1]
+    proc = run_cli(
+        "--mavlink", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "3"
+    )
+    mav = mavlink.MAVLink(None)
+    found = None
+    try:
+        deadline = time.monotonic() + 10
+        while found is None and time.monotonic() < deadline:
+            try:
+                data = listener.recv(4096)
+            except TimeoutError:
+                continue
+            for msg in mav.parse_buffer(data) or []:
+                if msg.get_type() == "HEARTBEAT":
+                    found = msg
+        assert found is not None, "no heartbeat pushed to the listening client"
+        assert found.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        out, err = proc.communicate(timeout=15)
+    finally:
+        listener.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert f"connect with --mavlink udpin:127.0.0.1:{port}" in out  # not "udpout:" again

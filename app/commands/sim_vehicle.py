@@ -15,7 +15,7 @@ import time
 from typing import Any
 
 from app.core.link import LinkError
-from app.core.sim.vehicle import SimParams, SimVehicle
+from app.core.sim.vehicle import AUTOPILOTS, PX4, SIM_MODES, STABILIZED, SimParams, SimVehicle
 
 DEFAULT_URL = "udpin:127.0.0.1:14560"
 
@@ -23,11 +23,13 @@ DEFAULT_URL = "udpin:127.0.0.1:14560"
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "sim-vehicle",
-        help="run the built-in simulated quadcopter (MAVLink 2, PX4-style)",
+        help="run the built-in simulated quadcopter (MAVLink 2, speaks as PX4 or ArduPilot)",
         description=(
-            "A small PX4-style quadcopter on a real MAVLink socket: STABILIZED, ALTCTL and LAND "
-            "modes, arming checks, manual-control-loss failsafe. Fly it with "
-            "`motion-cockpit bridge --mavlink udpout:127.0.0.1:14560`."
+            "A small quadcopter on a real MAVLink socket that answers what PX4 answers: "
+            "STABILIZED, ALTCTL, POSCTL, TAKEOFF, LOITER and LAND, arming checks, "
+            "manual-control-loss failsafe, disarm after landing. Fly it with "
+            "`motion-cockpit bridge --mavlink udpout:127.0.0.1:14560`; docs/sitl.md says what "
+            "it implements."
         ),
     )
     parser.add_argument(
@@ -37,15 +39,30 @@ def register(subparsers: Any) -> None:
         help=f"where the vehicle listens (pymavlink connection string; default {DEFAULT_URL}; "
         "udpout:HOST:PORT pushes to a GCS listening there)",
     )
+    parser.add_argument(
+        "--autopilot",
+        choices=AUTOPILOTS,
+        default=PX4,
+        help="whose MAVLink dialect it speaks: modes, parameters, who may fly it (default px4)",
+    )
+    parser.add_argument(
+        "--start-mode",
+        choices=SIM_MODES,
+        default=STABILIZED,
+        help="flight mode at start (default STABILIZED; a real PX4 starts in POSCTL)",
+    )
     parser.add_argument("--system-id", type=int, default=1, help="vehicle system id (default 1)")
     parser.add_argument(
         "--gcs-system-id",
         type=int,
         default=255,
-        help="only this system may fly it, as MAV_GCS_SYSID on ArduPilot (default 255)",
+        help="with --autopilot ardupilot only this system may fly it, as MAV_GCS_SYSID "
+        "(default 255); PX4 takes pilot input from any system",
     )
     parser.add_argument(
-        "--any-gcs", action="store_true", help="accept pilot input from any system id"
+        "--any-gcs",
+        action="store_true",
+        help="with --autopilot ardupilot: accept pilot input from any system id",
     )
     parser.add_argument(
         "--rc-loss",
@@ -67,6 +84,17 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=handler)
 
 
+def client_hint(url: str) -> str:
+    """How the other end connects: a vehicle on udpin: needs a client on udpout: and the
+    other way round; tcpin: wants tcp:."""
+    for ours, theirs in (("udpin:", "udpout:"), ("udpout:", "udpin:"), ("tcpin:", "tcp:")):
+        if url.startswith(ours):
+            return f"connect with --mavlink {theirs}{url[len(ours) :]}"
+    if url.startswith("tcp:"):
+        return f"it connects to a TCP server listening on {url[len('tcp:') :]}"
+    return f"connect the other end of {url}"
+
+
 def handler(args: argparse.Namespace) -> int:
     if not (args.rc_loss > 0 and math.isfinite(args.rc_loss)):
         print(f"sim-vehicle: --rc-loss {args.rc_loss}: must be a positive number", file=sys.stderr)
@@ -79,7 +107,8 @@ def handler(args: argparse.Namespace) -> int:
         system_id=args.system_id,
         gcs_system_id=args.gcs_system_id,
         accept_any_gcs=args.any_gcs,
-        params=SimParams(rc_loss_s=args.rc_loss),
+        autopilot=args.autopilot,
+        params=SimParams(rc_loss_s=args.rc_loss, start_mode=args.start_mode),
     )
     try:
         vehicle.start()
@@ -95,10 +124,9 @@ def handler(args: argparse.Namespace) -> int:
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, lambda _signum, _frame: stop.set())
-    hint = args.mavlink.replace("udpin:", "udpout:", 1)
     print(
-        f"simulated vehicle: system {args.system_id} on {args.mavlink} "
-        f"(connect with --mavlink {hint}); Ctrl-C stops it",
+        f"simulated vehicle ({args.autopilot}): system {args.system_id} on {args.mavlink} "
+        f"({client_hint(args.mavlink)}); Ctrl-C stops it",
         flush=True,
     )
     deadline = time.monotonic() + args.duration if args.duration > 0 else math.inf
