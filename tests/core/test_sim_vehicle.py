@@ -655,6 +655,7 @@ def test_speaks_as_ardupilot_when_asked():
             2.0, until=lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 16
         )[-1]
         assert beat.get_type() == "HEARTBEAT" and vehicle.state().mode == POSCTL
+        assert vehicle.counters.modes_set == ["ALT_HOLD", "POSHOLD"]
         gcs.send(gcs.mav.param_request_read_encode(1, 1, b"MAV_GCS_SYSID", -1))
         found = gcs.collect(2.0, until=lambda m: m.get_type() == "PARAM_VALUE")
         value = of_type(found, "PARAM_VALUE")[0]

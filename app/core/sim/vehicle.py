@@ -131,6 +131,7 @@ class SimCounters:
     gcs_heartbeats: int = 0
     last_heartbeat_from: tuple[int, int] = (0, 0)
     ignored_reasons: dict[str, int] = field(default_factory=dict)
+    modes_set: list[str] = field(default_factory=list)  # by DO_SET_MODE / SET_MODE, in order
 
 
 class SimVehicle:
@@ -517,7 +518,9 @@ class SimVehicle:
             result, text = self.model.set_mode(mode)
         if result == mav2.MAV_RESULT_ACCEPTED:
             self._mode_number = number
-            text = f"Mode {self.autopilot.label(self.model.mode, number)}"
+            label = self.autopilot.label(self.model.mode, number)
+            self.counters.modes_set.append(label)
+            text = f"Mode {label}"
         return result, text
 
     def _cmd_takeoff(self, msg: Any, cmd: int, p: tuple[float, ...]) -> None:
