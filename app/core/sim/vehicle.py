@@ -387,9 +387,8 @@ class SimVehicle:
         mode = self.autopilot.mode_from_custom(msg.custom_mode)
         number = msg.custom_mode if self.autopilot.name == ARDUPILOT else None
         result, text = self._set_mode(mode, number, f"custom_mode {msg.custom_mode:#x}")
-        self._statustext(mav2.MAV_SEVERITY_INFO, text)
         # PX4 and ArduPilot acknowledge SET_MODE as the command it stands for.
-        self._ack(msg, mav2.MAV_CMD_DO_SET_MODE, result)
+        self._reply(msg, mav2.MAV_CMD_DO_SET_MODE, result, text)
 
     def _on_param_request_list(self, msg: Any) -> None:
         if self._for_us(msg.target_system):
@@ -516,9 +515,10 @@ class SimVehicle:
             return mav2.MAV_RESULT_UNSUPPORTED, f"Mode {asked} not available here (use {choices})"
         with self._lock:
             result, text = self.model.set_mode(mode)
+            now_in = self.model.mode
         if result == mav2.MAV_RESULT_ACCEPTED:
             self._mode_number = number
-            label = self.autopilot.label(self.model.mode, number)
+            label = self.autopilot.label(now_in, number)
             self.counters.modes_set.append(label)
             text = f"Mode {label}"
         return result, text
