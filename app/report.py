@@ -134,18 +134,39 @@ class _Painter:
         self.p.end()
 
 
+def nice_step(span: float, target: int = 5) -> float:
+    """A 1-2-5 step (…, 0.5, 1, 2, 5, 10, 20, …) giving about `target` intervals over `span`."""
+    span = abs(span)
+    if not math.isfinite(span) or span <= 0:
+        return 1.0
+    target = max(target, 1)
+    magnitude = 10 ** math.floor(math.log10(span / target))
+    # the candidate whose interval count is nearest the target (a tie takes the larger step)
+    return min(
+        (m * magnitude for m in (10, 5, 2, 1)), key=lambda step: abs(span / step - target)
+    )
+
+
+def nice_ticks(lo: float, hi: float, target: int = 5) -> list[float]:
+    """Tick values at multiples of a 1-2-5 step within [lo, hi] (both ends included when they
+    fall on a multiple): 0..1237 → 0, 200, 400, …, 1200. Float noise is rounded away, so the
+    labels read 0.3, not 0.30000000000000004."""
+    if hi < lo:
+        lo, hi = hi, lo
+    step = nice_step(hi - lo, target)
+    decimals = max(0, -math.floor(math.log10(step))) + 1
+    first = math.ceil(lo / step - 1e-9)
+    last = math.floor(hi / step + 1e-9)
+    return [round(i * step, decimals) + 0.0 for i in range(first, last + 1)]
+
+
 def _time_axis(painter: _Painter, rect: QRectF, t0: float, t1: float) -> None:
     span = max(t1 - t0, 1e-9)
-    raw_step = span / 8
-    magnitude = 10 ** math.floor(math.log10(raw_step))
-    step = next(m * magnitude for m in (1, 2, 5, 10) if m * magnitude >= raw_step)
-    tick = math.ceil(t0 / step) * step
-    while tick <= t1 + 1e-9:
+    for tick in nice_ticks(t0, t1, target=8):
         x = rect.left() + (tick - t0) / span * rect.width()
         painter.p.setPen(QPen(GRID, 1))
         painter.p.drawLine(QPointF(x, rect.top()), QPointF(x, rect.bottom()))
         painter.text(x - 12, rect.bottom() + 14, f"{tick:g}")
-        tick += step
 
 
 def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: int = 1600) -> Path:
@@ -242,6 +263,8 @@ def _latency_histogram(
     if lat["p99"] is not None and top > 3 * float(lat["p99"]):
         top = 1.5 * float(lat["p99"])  # a few outliers must not squash the histogram flat
     top = max(top, 1.0)
+    # The axis ends on a 1-2-5 tick, so the labels are round numbers (0, 200, 400 … µs).
+    top = math.ceil(top / nice_step(top) - 1e-9) * nice_step(top)
     counts, _ = np.histogram(np.clip(values, 0, top), bins=60, range=(0.0, top))
     peak = max(int(counts.max()), 1)
     bar_w = rect.width() / len(counts)
@@ -264,11 +287,15 @@ def _latency_histogram(
             f"{label} {float(value):.0f}",
             STATE_COLOURS["ESTOP"],
         )
-    for fraction in (0.0, 0.25, 0.5, 0.75, 1.0):
-        x = rect.left() + fraction * rect.width()
-        painter.text(
-            x - (30 if fraction == 1.0 else 0), rect.bottom() + 14, f"{fraction * top:.0f}"
-        )
+    for tick in nice_ticks(0.0, top):
+        x = rect.left() + tick / top * rect.width()
+        painter.p.setPen(QPen(GRID, 1))
+        painter.p.drawLine(QPointF(x, rect.bottom()), QPointF(x, rect.bottom() + 4))
+        label = f"{tick:g}"
+        # centred under its tick, kept inside the plot at both ends
+        half = 3.5 * len(label)
+        text_x = min(max(x - half, rect.left()), rect.right() - 2 * half)
+        painter.text(text_x, rect.bottom() + 16, label)
     painter.text(rect.left() + 6, rect.top() + 14, f"peak {peak} frames per bin")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -79,3 +80,33 @@ def test_no_frames_and_unwritable_path_raise_report_error(tmp_path: Path) -> Non
     blocker.write_text("")
     with pytest.raises(ReportError, match="file/sub"):
         render_report(data, result, blocker / "sub" / "r.png")
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi"),
+    [(0.0, 1237.0), (0.0, 1.0), (0.0, 0.3), (3.2, 47.9), (0.0, 1500.0), (0.0, 7.0), (0.0, 95.0),
+     (0.0, 2400.0), (-0.75, 0.75), (12.0, 12.04), (0.0, 86_400.0)],
+)  # fmt: skip
+def test_histogram_ticks_are_round_1_2_5_values(lo: float, hi: float) -> None:
+    from app.report import nice_ticks
+
+    ticks = nice_ticks(lo, hi)
+    assert 3 <= len(ticks) <= 11, ticks
+    assert all(lo - 1e-9 <= t <= hi + 1e-9 for t in ticks)
+    steps = {round(b - a, 12) for a, b in itertools.pairwise(ticks)}
+    assert len(steps) == 1, ticks  # evenly spaced
+    step = steps.pop()
+    mantissa = step / 10 ** math.floor(math.log10(step))
+    assert round(mantissa, 6) in (1.0, 2.0, 5.0), (step, ticks)
+    for t in ticks:
+        assert abs(t / step - round(t / step)) < 1e-6  # on multiples of the step
+        assert f"{t:g}" == f"{round(t / step) * step:.10g}"  # no 0.30000000000000004 labels
+    assert ticks[0] - lo < step + 1e-9 and hi - ticks[-1] < step + 1e-9
+
+
+def test_histogram_ticks_for_the_old_quarter_values() -> None:
+    """The axis used to be labelled at quarters of the top value (0, 309, 619, 928, 1237 µs)."""
+    from app.report import nice_ticks
+
+    assert nice_ticks(0.0, 1237.0) == [0.0, 200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0]
+    assert nice_ticks(0.0, 1.0) == [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
