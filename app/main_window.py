@@ -612,6 +612,8 @@ class MainWindow(QMainWindow):
         if self.playback is None:
             self._refresh_controls(snap)
         self._refresh_devices(snap.devices)
+        # Identify: a device that moves flashes its row (compared at 10 Hz inside the panel).
+        self.devices.note_activity(snap.axes, snap.devices, time.monotonic())
         state = snap.safety_state.value
         if state != self._last_state:
             self._last_state = state
@@ -677,7 +679,10 @@ class MainWindow(QMainWindow):
         self.pedals.set_values(values["yaw"], values["toe_brake_left"], values["toe_brake_right"])
 
     def _refresh_devices(self, devices: tuple) -> None:
-        key = tuple((d.device_id, d.profile_name, d.state, d.roles) for d in devices)
+        key = tuple(
+            (d.device_id, d.profile_name, d.state, d.roles, getattr(d, "profile_origin", ""))
+            for d in devices
+        )
         if key == self._devices_key:
             return
         self._devices_key = key
@@ -689,6 +694,9 @@ class MainWindow(QMainWindow):
                 profile=d.profile_name or "generic",
                 state=d.state,
                 usb_id=d.info.identity.usb_id,
+                node=d.info.path,
+                phys=d.info.identity.phys,
+                origin=getattr(d, "profile_origin", ""),
             )
             for d in devices
         ]

@@ -88,11 +88,42 @@ class AxisValue:
 
 @dataclass(frozen=True, slots=True)
 class DeviceStatus:
+    """One device as the front ends show it. `info` carries the full name, the node
+    (`info.path`, "/dev/input/event3"), the USB id (`info.identity.usb_id`) and phys."""
+
     device_id: str
     info: DeviceInfo
     profile_name: str
     state: str  # "connected" | "lost" | "stale"
     roles: tuple[str, ...]
+    profile_origin: str = ""  # see profile_origin(): "user" | "shipped" | "generic" | "file"
+    buttons_down: frozenset[int] = frozenset()  # key codes held now (identify a device)
+
+
+PROFILE_ORIGINS = ("user", "shipped", "generic", "file")
+
+
+def profile_origin(profile: Profile | None, store: ProfileStore) -> str:
+    """Where a device's profile comes from: "user" (a file in the user profile dir), "shipped"
+    (one shipped with the app), "generic" (no file matched: derived from the device's
+    capabilities), "file" (a --profile file outside both dirs); "" for no profile.
+
+    The one place that decides it, so the devices panel, the wizard and the CLI agree."""
+    if profile is None:
+        return ""
+    source = profile.source
+    if source is None:
+        return "generic"
+    for entry in store.entries():
+        if entry.path == source:
+            return entry.origin
+    for origin, directory in (("user", store.user_dir), ("shipped", store.shipped_dir)):
+        try:
+            if Path(source).resolve().is_relative_to(Path(directory).resolve()):
+                return origin
+        except OSError:
+            continue
+    return "file"
 
 
 @dataclass(frozen=True, slots=True)
@@ -329,7 +360,12 @@ class CockpitCore:
                 return
             profile = self.pipeline.profile(device_id)
             self._devices[device_id] = DeviceStatus(
-                device_id, info, profile.name if profile else "", state, ()
+                device_id,
+                info,
+                profile.name if profile else "",
+                state,
+                (),
+                profile_origin(profile, self.profiles),
             )
 
     def run_input(self, stop_event: threading.Event) -> None:
@@ -608,9 +644,15 @@ class CockpitCore:
         owners: dict[str, list[str]] = {}
         for role, (dev, _code) in self.pipeline.role_sources().items():
             owners.setdefault(dev, []).append(role)
+        held = self.pipeline.buttons_down()
         with self._lock:
             devices = tuple(
-                replace(d, roles=tuple(owners.get(d.device_id, ()))) for d in self._devices.values()
+                replace(
+                    d,
+                    roles=tuple(owners.get(d.device_id, ())),
+                    buttons_down=held.get(d.device_id, frozenset()),
+                )
+                for d in self._devices.values()
             )
         link = self.link
         return CoreSnapshot(

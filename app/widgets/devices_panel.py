@@ -1,4 +1,11 @@
-"""The devices the cockpit reads: name, class, profile in use and state (connected/lost/stale).
+"""The devices the cockpit reads: name, class, profile in use (with a badge saying whether it is
+the user's, a shipped one or the generic fallback) and state (connected/lost/stale).
+
+Which device is which: moving an axis or pressing a button on a device flashes its row for about
+a second. That is driven by the snapshot (raw axis values and held buttons), checked at most
+`ACTIVITY_HZ` times a second, and only touches the table when a row starts or stops flashing —
+never per input event. The tooltip of a row names the full name, the node (/dev/input/eventN),
+the USB id (vendor:product) and phys.
 
 With no device it says so in the panel (no modal dialog) and offers the demo pilot. It shows
 rows it is given; it never opens devices.
@@ -6,11 +13,12 @@ rows it is given; it never opens devices.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QBrush
+from PySide6.QtGui import QBrush, QColor, QResizeEvent
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QHBoxLayout,
@@ -30,37 +38,97 @@ NO_DEVICES_TEXT = (
     "may read /dev/input/event* (packaging/udev), or fly the demo pilot."
 )
 
+FLASH_S = 1.0  # how long a row stays lit after its device moved
+ACTIVITY_HZ = 10.0  # how often the snapshot is compared for movement (not per event)
+# An axis counts as moved when its raw value left the last reference by this share of its range
+# (or its fuzz, when larger): sensor noise on a resting stick must not keep its row lit.
+MOVE_SHARE = 0.02
+FLASH_COLOUR = QColor(64, 196, 255, 90)
+PROFILE_MIN_PX = 90  # narrower than this the profile column gives way to the name
+CELL_PAD = 18  # a cell's margins and padding around its text (style sheet: 4 px a side)
+
+# Profile origin → (badge text, badge colour, what it means).
+BADGES: dict[str, tuple[str, QColor, str]] = {
+    "user": ("USER", QColor(90, 230, 140), "your own profile (user profile dir)"),
+    "shipped": ("SHIPPED", QColor(64, 196, 255), "a profile shipped with Motion Cockpit"),
+    "generic": (
+        "GENERIC",
+        QColor(255, 170, 0),
+        "no profile matches this device: a generic one derived from its axes — calibrate it",
+    ),
+    "file": ("FILE", QColor(200, 160, 255), "a profile file given on the command line"),
+}
+GENERIC_PREFIX = "Generic: "
+
 
 @dataclass(frozen=True, slots=True)
 class DeviceRow:
     device_id: str
-    name: str
+    name: str  # the full name the device reports
     kind: str  # "stick", "throttle", "pedals", ...
     profile: str
     state: str  # "connected", "lost", "stale"
-    usb_id: str = ""
+    usb_id: str = ""  # vendor:product, "044f:b679"
+    node: str = ""  # "/dev/input/event3", "evemu:FILE", "demo:stick"
+    phys: str = ""  # "usb-0000:00:14.0-2/input0"
+    origin: str = ""  # "user" | "shipped" | "generic" | "file" (engine.profile_origin)
+
+    def profile_text(self) -> str:
+        """The profile column: the generic fallback is named by its badge, not by repeating the
+        device's name ("Generic: Thrustmaster …" would look like a real profile)."""
+        if self.origin == "generic" or self.profile.startswith(GENERIC_PREFIX):
+            return "generic"
+        return self.profile or "generic"
+
+    def badge(self) -> str:
+        origin = self.origin or ("generic" if self.profile_text() == "generic" else "")
+        return BADGES[origin][0] if origin in BADGES else ""
+
+    def tooltip(self) -> str:
+        origin = BADGES.get(self.origin or "")
+        lines = [
+            self.name,
+            f"node: {self.node or '—'}",
+            f"USB id: {self.usb_id or '—'}",
+            f"phys: {self.phys or '—'}",
+            f"class: {self.kind}",
+            f"profile: {self.profile or 'generic'}"
+            + (f" — {origin[0].lower()}: {origin[2]}" if origin else ""),
+            f"state: {self.state}",
+            "Move an axis or press a button on the device: its row flashes.",
+        ]
+        return "\n".join(lines)
 
 
 class DevicesPanel(QWidget):
     demo_requested = Signal()
     calibrate_requested = Signal(str)  # device_id
 
-    COLUMNS = ("Device", "Class", "Profile", "State")
+    COLUMNS = ("Device", "Class", "Profile", "Source", "State")
+    NAME, KIND, PROFILE, BADGE, STATE = range(5)
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self._rows: tuple[DeviceRow, ...] = ()
+        # identify: per device, the reference raw values / held buttons and when it last moved
+        self._reference: dict[str, dict[int, int]] = {}
+        self._buttons: dict[str, frozenset[int]] = {}
+        self._moved_at: dict[str, float] = {}
+        self._lit: set[str] = set()
+        self._next_check = 0.0
         self.table = QTableWidget(0, len(self.COLUMNS))
         self.table.setHorizontalHeaderLabels(list(self.COLUMNS))
         self.table.verticalHeader().setVisible(False)
         self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
         self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
         self.table.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        self.table.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         header = self.table.horizontalHeader()
-        for col in (0, 2):
-            header.setSectionResizeMode(col, QHeaderView.ResizeMode.Stretch)
-        for col in (1, 3):
-            header.setSectionResizeMode(col, QHeaderView.ResizeMode.ResizeToContents)
+        header.setStretchLastSection(False)
+        # Widths are set by _fit_columns: each column gets what its text needs, and only when
+        # the panel is too narrow for all of it are the name and profile elided.
+        for col in range(len(self.COLUMNS)):
+            header.setSectionResizeMode(col, QHeaderView.ResizeMode.Fixed)
         self.table.setWordWrap(False)
         # Names differ at the end ("... Demo Stick" / "... Demo Pedals"): keep both ends visible.
         self.table.setTextElideMode(Qt.TextElideMode.ElideMiddle)
@@ -75,6 +143,9 @@ class DevicesPanel(QWidget):
         self.rescan_button.setToolTip("Search /dev/input again for joysticks, throttles and pedals")
         self.calibrate_button = QPushButton("Calibrate…")
         self.calibrate_button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        self.calibrate_button.setToolTip(
+            "Measure the selected device's ranges and centre and assign its axes by moving them"
+        )
         self.calibrate_button.clicked.connect(self._calibrate_selected)
         buttons = QHBoxLayout()
         buttons.addWidget(self.demo_button)
@@ -99,22 +170,161 @@ class DevicesPanel(QWidget):
         self._rows = rows
         self.table.setRowCount(len(rows))
         for r, row in enumerate(rows):
-            tip = f"{row.name} ({row.usb_id}), profile {row.profile}: {row.state}"
-            for c, text in enumerate((row.name, row.kind, row.profile, row.state)):
+            tip = row.tooltip()
+            texts = (row.name, row.kind, row.profile_text(), row.badge(), row.state)
+            for c, text in enumerate(texts):
                 item = self.table.item(r, c)
                 if item is None:
                     item = QTableWidgetItem()
                     self.table.setItem(r, c, item)
                 if item.text() != text:
                     item.setText(text)
+                if item.toolTip() != tip:
                     item.setToolTip(tip)
-                if c == 0:
+                if c == self.NAME:
                     item.setData(Qt.ItemDataRole.UserRole, row.device_id)
-                if c == 3:
+                elif c == self.BADGE:
+                    badge = BADGES.get(row.origin or ("generic" if text == "GENERIC" else ""))
+                    colour = badge[1] if badge is not None else theme.DIM_TEXT
+                    item.setForeground(QBrush(colour))
+                    item.setTextAlignment(Qt.AlignmentFlag.AlignCenter)
+                    font = item.font()
+                    font.setBold(True)
+                    item.setFont(font)
+                elif c == self.STATE:
                     colour = theme.DEVICE_STATE_COLOURS.get(row.state, theme.TEXT)
                     item.setForeground(QBrush(colour))
+        ids = {row.device_id for row in rows}
+        for store in (self._reference, self._buttons, self._moved_at):
+            for gone in set(store) - ids:
+                del store[gone]
+        self._lit &= ids
+        for device_id in self._lit:
+            self._paint_row(device_id, True)
         self._show_empty(not rows)
+        self._fit_columns()
 
+    # ------------------------------------------------------------------ identify a device
+    def note_activity(
+        self, axes: Mapping[str, Mapping[int, Any]], devices: Sequence[Any], now: float
+    ) -> None:
+        """Flash the row of a device whose raw axis values moved or whose held buttons changed.
+
+        `axes`: the snapshot's device id → axis code → value with `.raw`; `devices`: the
+        snapshot's `DeviceStatus`es (their `info.axes` give each axis's range and fuzz, their
+        `buttons_down` the keys held). Called every refresh; it compares at most ACTIVITY_HZ
+        times a second and repaints a row only when it starts or stops flashing."""
+        if now < self._next_check:
+            return
+        self._next_check = now + 1.0 / ACTIVITY_HZ
+        infos = {d.device_id: d.info for d in devices}
+        for device_id, per_axis in axes.items():
+            reference = self._reference.setdefault(device_id, {})
+            info = infos.get(device_id)
+            moved = False
+            for code, value in per_axis.items():
+                raw = int(value.raw)
+                ref = reference.get(code)
+                if ref is None:
+                    reference[code] = raw  # first sight: where it rests is not a movement
+                    continue
+                axis = info.axes.get(code) if info is not None else None
+                span = (axis.max - axis.min) if axis is not None else 0
+                fuzz = axis.fuzz if axis is not None else 0
+                if abs(raw - ref) >= max(MOVE_SHARE * span, fuzz, 1):
+                    reference[code] = raw
+                    moved = True
+            if moved:
+                self._moved_at[device_id] = now
+        for d in devices:
+            held = frozenset(getattr(d, "buttons_down", frozenset()))
+            before = self._buttons.get(d.device_id)
+            self._buttons[d.device_id] = held
+            if before is not None and held != before:
+                self._moved_at[d.device_id] = now
+        lit = {d for d, t in self._moved_at.items() if now - t < FLASH_S}
+        for device_id in lit ^ self._lit:
+            self._paint_row(device_id, device_id in lit)
+        self._lit = lit
+
+    def flashing(self) -> frozenset[str]:
+        """Device ids whose rows are lit now."""
+        return frozenset(self._lit)
+
+    def _paint_row(self, device_id: str, lit: bool) -> None:
+        for r, row in enumerate(self._rows):
+            if row.device_id != device_id:
+                continue
+            brush = QBrush(FLASH_COLOUR) if lit else QBrush()
+            for c in range(self.table.columnCount()):
+                item = self.table.item(r, c)
+                if item is not None:
+                    item.setBackground(brush)
+
+    # ------------------------------------------------------------------ column widths
+    def resizeEvent(self, event: QResizeEvent) -> None:
+        super().resizeEvent(event)
+        self._fit_columns()
+
+    def needed_width(self, column: int) -> int:
+        """Pixels the widest text of `column` (and its header) needs, unelided."""
+        metrics = self.table.fontMetrics()
+        header = self.table.horizontalHeader()
+        widest = 0
+        for r in range(self.table.rowCount()):
+            item = self.table.item(r, column)
+            if item is not None:
+                widest = max(widest, metrics.horizontalAdvance(item.text()))
+        return max(widest + CELL_PAD, header.sectionSizeFromContents(column).width())
+
+    def _fit_columns(self) -> None:
+        """Full names first: when the panel is too narrow for every column, the class and then
+        the profile name give way (both stay in the row's tooltip; the badge still tells the
+        profile's origin), and only a panel too narrow for name + badge + state elides names."""
+        available = self.table.viewport().width()
+        if available <= 0:
+            return
+        need = [self.needed_width(c) for c in range(len(self.COLUMNS))]
+        fixed = need[self.NAME] + need[self.BADGE] + need[self.STATE]
+        profile_min = min(need[self.PROFILE], PROFILE_MIN_PX)
+        widths = list(need)
+        if fixed + need[self.KIND] + need[self.PROFILE] <= available:
+            shown = set(range(len(self.COLUMNS)))
+        elif fixed + profile_min <= available:
+            shown = {self.NAME, self.PROFILE, self.BADGE, self.STATE}
+        else:
+            shown = {self.NAME, self.BADGE, self.STATE}
+        for c in set(range(len(self.COLUMNS))) - shown:
+            widths[c] = 0
+        spare = available - sum(widths)
+        if self.PROFILE in shown:
+            widths[self.PROFILE] += spare  # takes what is left (elided when that is less)
+        elif spare >= 0:
+            widths[self.NAME] += spare
+        else:
+            widths[self.NAME] = max(40, need[self.NAME] + spare)  # really too narrow
+        # With the profile's name hidden, its badge column is "the profile".
+        badge_title = self.COLUMNS[self.BADGE] if self.PROFILE in shown else "Profile"
+        title_item = self.table.horizontalHeaderItem(self.BADGE)
+        if title_item is not None and title_item.text() != badge_title:
+            title_item.setText(badge_title)
+        header = self.table.horizontalHeader()
+        for c, w in enumerate(widths):
+            hidden = c not in shown
+            if self.table.isColumnHidden(c) != hidden:
+                self.table.setColumnHidden(c, hidden)
+            if not hidden and header.sectionSize(c) != w:
+                header.resizeSection(c, w)
+
+    def name_elided(self, row: int) -> bool:
+        """True when row `row`'s name does not fit its column (it is shown elided)."""
+        item = self.table.item(row, self.NAME)
+        if item is None:
+            return False
+        needed = self.table.fontMetrics().horizontalAdvance(item.text()) + CELL_PAD
+        return needed > self.table.columnWidth(self.NAME)
+
+    # ------------------------------------------------------------------ selection
     def selected_device(self) -> str | None:
         items = self.table.selectedItems()
         if items:

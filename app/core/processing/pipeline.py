@@ -431,6 +431,10 @@ class Pipeline:
         device = self._devices.get(device_id)
         return device.profile if device is not None else None
 
+    def buttons_down(self) -> dict[str, frozenset[int]]:
+        """device id → key codes held now (the GUI flashes a device's row when this changes)."""
+        return {d: frozenset(dev.keys_down) for d, dev in list(self._devices.items())}
+
     def set_preferred_owner(self, role: str, device_id: str | None) -> None:
         """Make `device_id` own `role` when it can give it (None: back to the default rules)."""
         if device_id is None:
