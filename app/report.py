@@ -142,9 +142,7 @@ def nice_step(span: float, target: int = 5) -> float:
     target = max(target, 1)
     magnitude = 10 ** math.floor(math.log10(span / target))
     # the candidate whose interval count is nearest the target (a tie takes the larger step)
-    return min(
-        (m * magnitude for m in (10, 5, 2, 1)), key=lambda step: abs(span / step - target)
-    )
+    return min((m * magnitude for m in (10, 5, 2, 1)), key=lambda step: abs(span / step - target))
 
 
 def nice_ticks(lo: float, hi: float, target: int = 5) -> list[float]:

@@ -185,7 +185,7 @@ def test_tuning_reaches_pipeline_at_once_and_saves(window, qtbot):
     qtbot.waitUntil(lambda: w.tuning.device.count() == 3, timeout=3000)
     w.tabs.setCurrentWidget(w.tuning)
     device_id, code = w.tuning.device_id(), w.tuning.axis_code()
-    w.tuning.dead_zone.setValue(0.2)
+    w.tuning.dead_zone.setValue(20.0)  # shown in %
     assert w.core.pipeline.profile(device_id).axis(code).dead_zone == pytest.approx(0.2)
     x, y = w.tuning.curve_data()
     assert np.all(y[np.abs(x) < 0.19] == 0.0) and y[-1] == pytest.approx(1.0)

@@ -66,6 +66,13 @@ class ControlBar(QWidget):
             self._present = present
             self.update()
 
+    def number_text(self) -> str:
+        """The number drawn beside the bar: centred controls as ±fraction of full deflection,
+        throttle and brakes in % ("54 %"); "—" for a control no device gives."""
+        if not self._present:
+            return "—"
+        return f"{self._value:+.2f}" if self._centred else f"{self._value * 100:.0f} %"
+
     def is_present(self) -> bool:
         return self._present
 
@@ -115,10 +122,9 @@ class ControlBar(QWidget):
             Qt.AlignmentFlag.AlignVCenter | Qt.AlignmentFlag.AlignLeft,
             self._label,
         )
-        number = f"{self._value:+.2f}" if self._centred else f"{self._value:.2f}"
         painter.drawText(
             QRectF(track.right() + 4, rect.top(), 64, rect.height()),
             Qt.AlignmentFlag.AlignVCenter | Qt.AlignmentFlag.AlignRight,
-            number if self._present else "—",
+            self.number_text(),
         )
         painter.end()

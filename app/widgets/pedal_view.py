@@ -14,6 +14,11 @@ from PySide6.QtWidgets import QSizePolicy, QWidget
 from app.widgets import theme
 
 
+def _percent(value: float) -> str:
+    """A toe brake's travel in percent: 0.54 → "54 %"."""
+    return f"{value * 100:.0f} %"
+
+
 class PedalView(QWidget):
     """Right pedal forward = positive yaw. Brakes are hidden when no device provides them."""
 
@@ -33,6 +38,10 @@ class PedalView(QWidget):
 
     def values(self) -> tuple[float, float, float]:
         return self._yaw, self._brakes[0], self._brakes[1]
+
+    def brake_texts(self) -> tuple[str, str]:
+        """The numbers drawn in the left and right pedal ("54 %")."""
+        return (_percent(self._brakes[0]), _percent(self._brakes[1]))
 
     def has_brakes(self) -> bool:
         return self._has_brakes
@@ -93,7 +102,7 @@ class PedalView(QWidget):
         painter.setPen(theme.TEXT)
         if self._has_brakes:
             for rect, brake in zip(self.pedal_rects(), self._brakes, strict=True):
-                painter.drawText(rect, Qt.AlignmentFlag.AlignCenter, f"{brake:.2f}")
+                painter.drawText(rect, Qt.AlignmentFlag.AlignCenter, _percent(brake))
         painter.drawText(
             QRectF(0, self.height() - 22, self.width(), 20),
             Qt.AlignmentFlag.AlignCenter,

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import QEvent, Qt, Signal
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -30,6 +30,7 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QPushButton,
+    QSizePolicy,
     QVBoxLayout,
     QWidget,
 )
@@ -54,6 +55,83 @@ from app.widgets import theme
 
 CURVE_SAMPLES = 201
 MARKER_RADIUS_PX = 6.0
+MESSAGE_LINES = 3  # the message area keeps this height, so a message never moves the form
+
+# The functions as the pilot knows them; the raw code follows in brackets: "Roll (ABS_X)".
+ROLE_LABELS = {
+    "roll": "Roll",
+    "pitch": "Pitch",
+    "yaw": "Yaw",
+    "throttle": "Throttle",
+    "toe_brake_left": "Left toe brake",
+    "toe_brake_right": "Right toe brake",
+    ROLE_UNUSED: "Unused",
+}
+FILTER_LABELS = {"none": "none", "ema": "EMA (low-pass)", "one_euro": "1€ (adaptive)"}
+CURVE_LABELS = {"linear": "linear", "expo": "expo", "points": "points"}
+
+TIPS = {
+    "device": "The device whose axes you tune. Changes act at once; Save profile keeps them.",
+    "axis": "The axis to tune: its function (roll, throttle …) and its raw event code.",
+    "dead_zone": (
+        "Centre dead zone: how far a centred axis (or a one-sided one from its rest end) moves "
+        "before the output leaves zero. Hides sensor noise and a loose centre. Typical: 2–5 % "
+        "for a stick, 1–3 % for a throttle; up to 50 %."
+    ),
+    "end_dead_zone": (
+        "End dead zone: the last part of the travel already gives full output, so a lever that "
+        "cannot quite reach its stop still gives 100 %. Typical: 0–3 %."
+    ),
+    "filter": (
+        "Smoothing: none; EMA, a low-pass with a fixed cutoff (smooth, adds lag); 1€, adaptive "
+        "(smooth at rest, little lag when moving fast). Typical: 1€ for sticks, none or EMA "
+        "for pedals and throttles."
+    ),
+    "ema_cutoff": (
+        "EMA cutoff frequency: lower is smoother but lags more. Typical: 5–20 Hz. Only with the "
+        "EMA filter."
+    ),
+    "min_cutoff": (
+        "1€ minimum cutoff: the smoothing at rest; lower removes more jitter. Typical: "
+        "0.5–2 Hz. Only with the 1€ filter."
+    ),
+    "beta": (
+        "1€ speed coefficient: how fast the cutoff rises with speed; higher cuts lag on quick "
+        "moves. Typical: 0.5–10 (depends on the axis's resolution). Only with the 1€ filter."
+    ),
+    "d_cutoff": (
+        "1€ derivative cutoff: smoothing of the speed estimate. Typical: 1 Hz. Only with the 1€ "
+        "filter."
+    ),
+    "curve": (
+        "Response curve: linear; expo, softer around the centre for fine control; points, your "
+        "own curve through x,y points."
+    ),
+    "expo": (
+        "Expo: 0 is linear, 1 is a cubic; more expo gives finer control near the centre and "
+        "the same full deflection. Typical: 0.2–0.4. Only with the expo curve."
+    ),
+    "points": (
+        "Curve points as x,y pairs from 0,0 to 1,1 (the other half mirrors for centred axes), "
+        "e.g. 0,0 0.5,0.3 1,1. Only with the points curve."
+    ),
+    "invert": "Reverse the axis: for a lever or pedal that reads backwards.",
+    "save": (
+        "Write this device's profile into your user profile dir; it is used from then on for "
+        "this device (a shipped profile of the same name is overridden)."
+    ),
+}
+
+
+def role_label(role: str) -> str:
+    return ROLE_LABELS.get(role, role.replace("_", " ").capitalize())
+
+
+def axis_label(code: int, role: str | None) -> str:
+    """ "Roll (ABS_X)": the function first, then the raw code; just "ABS_X" with no role."""
+    if not role:
+        return axis_name(code)
+    return f"{role_label(role)} ({axis_name(code)})"
 
 
 def response_curve(config: AxisConfig, xs: np.ndarray) -> np.ndarray:
@@ -98,21 +176,25 @@ class TuningPanel(QWidget):
         self._infos: dict[str, DeviceInfo] = {}
         self._loading = False
         self._marker_at: tuple[float, float] | None = None
+        self._editable = False
 
         self.device = QComboBox()
         self.axis = QComboBox()
         self.device.currentIndexChanged.connect(self._device_chosen)
         self.axis.currentIndexChanged.connect(self._axis_chosen)
-        self.dead_zone = _spin(0.0, MAX_DEAD_ZONE, 0.01)
-        self.end_dead_zone = _spin(0.0, 0.3, 0.01)
+        # Dead zones are shown in % of the travel; the profile keeps fractions (÷ 100).
+        self.dead_zone = _spin(0.0, MAX_DEAD_ZONE * 100.0, 0.5, 1, " %")
+        self.end_dead_zone = _spin(0.0, 30.0, 0.5, 1, " %")
         self.filter_type = QComboBox()
-        self.filter_type.addItems(list(FILTER_TYPES))
+        for kind in FILTER_TYPES:
+            self.filter_type.addItem(FILTER_LABELS.get(kind, kind), kind)
         self.ema_cutoff = _spin(0.1, 200.0, 1.0, 1, " Hz")
         self.min_cutoff = _spin(0.01, 100.0, 0.1, 2, " Hz")
         self.beta = _spin(0.0, 100.0, 0.01, 3)
         self.d_cutoff = _spin(0.01, 100.0, 0.1, 2, " Hz")
         self.curve_type = QComboBox()
-        self.curve_type.addItems(list(CURVE_TYPES))
+        for kind in CURVE_TYPES:
+            self.curve_type.addItem(CURVE_LABELS.get(kind, kind), kind)
         self.expo = _spin(0.0, 1.0, 0.05)
         self.points = QLineEdit()
         self.points.setPlaceholderText("0,0 0.5,0.25 1,1")
@@ -121,8 +203,8 @@ class TuningPanel(QWidget):
             box.valueChanged.connect(self._edited)
         for box in (self.beta, self.d_cutoff, self.expo):
             box.valueChanged.connect(self._edited)
-        self.filter_type.currentTextChanged.connect(self._edited)
-        self.curve_type.currentTextChanged.connect(self._edited)
+        self.filter_type.currentIndexChanged.connect(self._edited)
+        self.curve_type.currentIndexChanged.connect(self._edited)
         self.points.editingFinished.connect(self._edited)
         self.invert.toggled.connect(self._edited)
 
@@ -130,6 +212,12 @@ class TuningPanel(QWidget):
         self.save_button.clicked.connect(self.save)
         self.message = QLabel()
         self.message.setWordWrap(True)
+        self.message.setObjectName("tuningMessage")
+        self.message.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
+        self.message.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        # Reserved height and an ignored width hint: "saved …" or an error never moves the form.
+        self.message.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+        self._fit_message_height()
 
         self.plot = pg.PlotWidget(background=theme.BACKGROUND)
         self.plot.setMenuEnabled(False)
@@ -159,19 +247,27 @@ class TuningPanel(QWidget):
         self.plot.addItem(self.marker, ignoreBounds=True)
 
         form = QFormLayout()
-        form.addRow("Device", self.device)
-        form.addRow("Axis", self.axis)
-        form.addRow("Dead zone", self.dead_zone)
-        form.addRow("End dead zone", self.end_dead_zone)
-        form.addRow("Filter", self.filter_type)
-        form.addRow("EMA cutoff", self.ema_cutoff)
-        form.addRow("1€ min cutoff", self.min_cutoff)
-        form.addRow("1€ beta", self.beta)
-        form.addRow("1€ d cutoff", self.d_cutoff)
-        form.addRow("Curve", self.curve_type)
-        form.addRow("Expo", self.expo)
-        form.addRow("Points", self.points)
-        form.addRow("", self.invert)
+        rows = (
+            ("Device", self.device, "device"),
+            ("Axis", self.axis, "axis"),
+            ("Dead zone", self.dead_zone, "dead_zone"),
+            ("End dead zone", self.end_dead_zone, "end_dead_zone"),
+            ("Filter", self.filter_type, "filter"),
+            ("EMA cutoff", self.ema_cutoff, "ema_cutoff"),
+            ("1€ min cutoff", self.min_cutoff, "min_cutoff"),
+            ("1€ beta", self.beta, "beta"),
+            ("1€ d cutoff", self.d_cutoff, "d_cutoff"),
+            ("Curve", self.curve_type, "curve"),
+            ("Expo", self.expo, "expo"),
+            ("Points", self.points, "points"),
+            ("", self.invert, "invert"),
+        )
+        for caption, widget, tip in rows:
+            label = QLabel(caption)
+            label.setToolTip(TIPS[tip])  # the caption explains too, for a disabled field
+            widget.setToolTip(TIPS[tip])
+            form.addRow(label, widget)
+        self.save_button.setToolTip(TIPS["save"])
         left = QVBoxLayout()
         left.addLayout(form)
         left.addWidget(self.save_button)
@@ -181,6 +277,24 @@ class TuningPanel(QWidget):
         layout.addLayout(left, 1)
         layout.addWidget(self.plot, 1)
         self._set_enabled(False)
+
+    def _fit_message_height(self) -> None:
+        lines = self.message.fontMetrics().lineSpacing() * MESSAGE_LINES
+        margins = self.message.contentsMargins()
+        height = lines + margins.top() + margins.bottom() + 4
+        if self.message.height() != height or self.message.minimumHeight() != height:
+            self.message.setFixedHeight(height)
+
+    def changeEvent(self, event: QEvent) -> None:
+        super().changeEvent(event)
+        if event.type() in (QEvent.Type.FontChange, QEvent.Type.StyleChange):
+            self._fit_message_height()  # the style sheet's font decides the reserved height
+
+    def set_message(self, text: str) -> None:
+        """Show `text` in the reserved message area (full text in its tooltip when long)."""
+        if self.message.text() != text:
+            self.message.setText(text)
+            self.message.setToolTip(text)
 
     # ------------------------------------------------------------------ data in
     def set_core(self, core: Any | None) -> None:
@@ -242,10 +356,17 @@ class TuningPanel(QWidget):
         profile = self.profile(device_id) if device_id else None
         self._loading = True
         self.axis.clear()
+        info = self._infos.get(device_id) if device_id else None
         if profile is not None:
-            used = sorted(profile.axes.items(), key=lambda kv: (kv[1].role == ROLE_UNUSED, kv[0]))
+            # Only the axes the device has: a profile may describe axes (hats) this one lacks.
+            present = (
+                profile.axes.items()
+                if info is None
+                else ((code, cfg) for code, cfg in profile.axes.items() if code in info.axes)
+            )
+            used = sorted(present, key=lambda kv: (kv[1].role == ROLE_UNUSED, kv[0]))
             for code, cfg in used:
-                self.axis.addItem(f"{axis_name(code)} → {cfg.role}", code)
+                self.axis.addItem(axis_label(code, cfg.role), code)
         self._loading = False
         self._set_enabled(profile is not None and self.axis.count() > 0)
         self._axis_chosen()
@@ -257,40 +378,50 @@ class TuningPanel(QWidget):
         if cfg is None:
             return
         self._loading = True
-        self.dead_zone.setValue(cfg.dead_zone)
-        self.end_dead_zone.setValue(cfg.end_dead_zone)
-        self.filter_type.setCurrentText(cfg.filter.type)
+        self.dead_zone.setValue(cfg.dead_zone * 100.0)
+        self.end_dead_zone.setValue(cfg.end_dead_zone * 100.0)
+        self.filter_type.setCurrentIndex(max(0, self.filter_type.findData(cfg.filter.type)))
         self.ema_cutoff.setValue(cfg.filter.cutoff_hz or 10.0)
         self.min_cutoff.setValue(cfg.filter.min_cutoff)
         self.beta.setValue(cfg.filter.beta)
         self.d_cutoff.setValue(cfg.filter.d_cutoff)
-        self.curve_type.setCurrentText(cfg.curve.type)
+        self.curve_type.setCurrentIndex(max(0, self.curve_type.findData(cfg.curve.type)))
         self.expo.setValue(cfg.curve.expo)
         self.points.setText(" ".join(f"{x:g},{y:g}" for x, y in cfg.curve.points))
         self.invert.setChecked(cfg.invert)
         self._loading = False
         self._show_filter_fields(cfg.filter.type, cfg.curve.type)
         self._draw_curve(cfg)
-        self.message.setText("")
+        self.set_message("")
 
     def _set_enabled(self, enabled: bool) -> None:
+        self._editable = enabled
         for w in (self.axis, self.dead_zone, self.end_dead_zone, self.filter_type, self.curve_type):
             w.setEnabled(enabled)
-        for w in (self.invert, self.save_button, self.expo, self.points):
+        for w in (self.invert, self.save_button):
             w.setEnabled(enabled)
+        self._show_filter_fields(self.filter_kind(), self.curve_kind())
 
     def _show_filter_fields(self, filter_type: str, curve_type: str) -> None:
-        self.ema_cutoff.setEnabled(filter_type == "ema")
+        """Only the chosen filter's and curve's fields are enabled (and none without an axis)."""
+        on = self._editable
+        self.ema_cutoff.setEnabled(on and filter_type == "ema")
         for box in (self.min_cutoff, self.beta, self.d_cutoff):
-            box.setEnabled(filter_type == "one_euro")
-        self.expo.setEnabled(curve_type == "expo")
-        self.points.setEnabled(curve_type == "points")
+            box.setEnabled(on and filter_type == "one_euro")
+        self.expo.setEnabled(on and curve_type == "expo")
+        self.points.setEnabled(on and curve_type == "points")
+
+    def filter_kind(self) -> str:
+        return str(self.filter_type.currentData() or "none")
+
+    def curve_kind(self) -> str:
+        return str(self.curve_type.currentData() or "linear")
 
     # ------------------------------------------------------------------ edits
     def edited_config(self) -> AxisConfig:
         """The form as an AxisConfig (ValueError on unreadable curve points)."""
         base = self.current_config() or AxisConfig()
-        kind = self.filter_type.currentText()
+        kind = self.filter_kind()
         if kind == "ema":
             filt = FilterConfig(type="ema", cutoff_hz=self.ema_cutoff.value())
         elif kind == "one_euro":
@@ -302,7 +433,7 @@ class TuningPanel(QWidget):
             )
         else:
             filt = FilterConfig()
-        curve_kind = self.curve_type.currentText()
+        curve_kind = self.curve_kind()
         if curve_kind == "expo":
             curve = CurveConfig(type="expo", expo=self.expo.value())
         elif curve_kind == "points":
@@ -311,8 +442,8 @@ class TuningPanel(QWidget):
             curve = CurveConfig()
         return replace(
             base,
-            dead_zone=self.dead_zone.value(),
-            end_dead_zone=self.end_dead_zone.value(),
+            dead_zone=round(self.dead_zone.value() / 100.0, 6),
+            end_dead_zone=round(self.end_dead_zone.value() / 100.0, 6),
             filter=filt,
             curve=curve,
             invert=self.invert.isChecked(),
@@ -325,19 +456,19 @@ class TuningPanel(QWidget):
         profile = self.profile(device_id) if device_id else None
         if profile is None or code is None:
             return
-        self._show_filter_fields(self.filter_type.currentText(), self.curve_type.currentText())
+        self._show_filter_fields(self.filter_kind(), self.curve_kind())
         try:
             cfg = self.edited_config()
             candidate = profile.with_axis(code, cfg)
             parse_profile(profile_to_dict(candidate), f"profile '{profile.name}'")
         except ValueError as exc:
-            self.message.setText(str(exc))
+            self.set_message(str(exc))
             return
         except ProfileError as exc:
-            self.message.setText("\n".join(exc.problems))
+            self.set_message("\n".join(exc.problems))
             return
         self._profiles[device_id] = candidate
-        self.message.setText("")
+        self.set_message("")
         self._draw_curve(cfg)
         self.config_changed.emit(device_id, code, cfg)
 
@@ -390,7 +521,7 @@ class TuningPanel(QWidget):
         try:
             path = self._core.profiles.save_user(profile, filename)
         except ProfileError as exc:
-            self.message.setText("\n".join(exc.problems))
+            self.set_message("\n".join(exc.problems))
             return
-        self.message.setText(f"saved {path}")
+        self.set_message(f"saved {path}")
         self.profile_saved.emit(path)

@@ -220,8 +220,11 @@ def test_devices_panel_offers_demo_when_empty(qtbot):
     panel.set_rows([DeviceRow("demo:stick", "Demo stick", "stick", "demo", "lost", "0000:0001")])
     assert not panel.empty_label.isVisible()
     assert panel.table.rowCount() == 1
-    assert panel.table.item(0, 3).text() == "lost"
-    assert panel.table.item(0, 3).foreground().color() == theme.DEVICE_STATE_COLOURS["lost"]
+    assert panel.table.item(0, DevicesPanel.STATE).text() == "lost"
+    assert (
+        panel.table.item(0, DevicesPanel.STATE).foreground().color()
+        == theme.DEVICE_STATE_COLOURS["lost"]
+    )
     assert panel.selected_device() == "demo:stick"
 
 
