@@ -46,7 +46,6 @@ from app.core.processing.profiles import (
     MatchRule,
     Profile,
     ProfileError,
-    axis_name,
     profile_filename,
 )
 from app.core.types import (
@@ -60,11 +59,21 @@ from app.core.types import (
 from app.core.xdg import user_profiles_dir
 from app.widgets import theme
 from app.widgets.range_bar import RangeBar
-from app.widgets.tuning_panel import response_curve
+from app.widgets.tuning_panel import axis_label, response_curve, role_label
 
 REFRESH_MS = 33  # ≤ 60 Hz page refresh
 REST_S = 2.0  # how long the pilot holds still for centre and noise
 STEP_PAUSE_S = 0.6  # after a detected step, time to let the control go before the next one
+# The control counts as let go when it is back within this share of its span from where the
+# step started (a stick or pedal springs back), or has not moved for RELEASE_STILL_S (a
+# throttle stays where it was put).
+RELEASE_SHARE = 0.2
+RELEASE_STILL_S = 1.5
+# On the range page an axis shows its measured range only once it moved by this share of its
+# kernel range (or twice its fuzz): a resting value — or a stale one from before the device
+# first reported — is not a range.
+MOVED_SHARE = 0.05
+LET_GO_NOTE = "  (let the control go first)"
 ROLE_COLOURS = {
     "roll": theme.NORMAL,
     "pitch": theme.FILTERED,
@@ -88,6 +97,8 @@ class _Session:
         self.steps: list[str] = []
         self.pending: deque[InputBatch] = deque(maxlen=20000)
         self.values: dict[int, int] = {}  # latest raw value per axis, for the range bars
+        # per axis, (min, max) of the values the device sent since the range page began
+        self.received: dict[int, tuple[int, int]] = {}
         self.saved_path: Path | None = None
         self.on_saved: Callable[[Path], None] = lambda path: None
 
@@ -106,11 +117,33 @@ class _Session:
                 continue
             capture.feed_batch(batch)
             if batch.resync is not None:
-                values.update(batch.resync)
+                changed = list(batch.resync.items())
             else:
-                for event in batch.events:
-                    if event.type == EV_ABS:
-                        values[event.code] = event.value
+                changed = [(e.code, e.value) for e in batch.events if e.type == EV_ABS]
+            received = self.received
+            for code, value in changed:
+                values[code] = value
+                seen = received.get(code)
+                received[code] = (
+                    (value, value) if seen is None else (min(seen[0], value), max(seen[1], value))
+                )
+
+    def moved(self, code: int) -> bool:
+        """Did this axis move (by MOVED_SHARE of its range) since the range page began?"""
+        seen = self.received.get(code)
+        if seen is None or self.info is None or code not in self.info.axes:
+            return False
+        axis = self.info.axes[code]
+        threshold = max(MOVED_SHARE * (axis.max - axis.min), 2 * axis.fuzz, 2)
+        return seen[1] - seen[0] >= threshold
+
+    def label(self, code: int, profile: Profile | None = None) -> str:
+        """ "Roll (ABS_X)": the function in `profile` (default: the device's current one),
+        then the raw code."""
+        profile = self.base if profile is None else profile
+        cfg = profile.axes.get(code) if profile is not None else None
+        role = cfg.role if cfg is not None and cfg.role != ROLE_UNUSED else None
+        return axis_label(code, role)
 
     def kind(self) -> str:
         if self.base is not None and self.base.kind:
@@ -127,6 +160,11 @@ class _Session:
                 profile, match=MatchRule(usb=(usb, *profile.match.usb), names=profile.match.names)
             )
         return profile
+
+
+def _role_in(profile: Profile | None, code: int) -> str | None:
+    cfg = profile.axes.get(code) if profile is not None else None
+    return cfg.role if cfg is not None and cfg.role != ROLE_UNUSED else None
 
 
 class DevicePage(QWizardPage):
@@ -157,7 +195,13 @@ class DevicePage(QWizardPage):
         if status is None:
             self.note.setText("No device to calibrate: plug one in first.")
             return
-        axes = ", ".join(axis_name(c) for c in sorted(status.info.axes) if c not in HAT_CODES)
+        try:
+            base = self._session.core.pipeline.profile(status.device_id)
+        except KeyError:
+            base = None
+        axes = ", ".join(
+            axis_label(c, _role_in(base, c)) for c in sorted(status.info.axes) if c not in HAT_CODES
+        )
         self.note.setText(
             f"Axes: {axes or 'none'}. Current profile: {status.profile_name or 'generic'}. "
             "Nothing is saved until the last page."
@@ -205,9 +249,14 @@ class RangePage(QWizardPage):
             if code in HAT_CODES:
                 continue
             axis = s.info.axes[code]
-            bar = RangeBar(axis_name(code), axis.min, axis.max)
+            bar = RangeBar(s.label(code), axis.min, axis.max)
             self.bars[code] = bar
             self._layout.addWidget(bar)
+        bars = list(self.bars.values())
+        for bar in bars:
+            bar.align_with(bars)
+        s.drain()
+        s.received.clear()
         s.capture.begin_range()
 
     def tick(self) -> None:
@@ -217,8 +266,12 @@ class RangePage(QWizardPage):
         was = self.isComplete()
         for code, (lo, hi) in s.capture.ranges().items():
             bar = self.bars.get(code)
-            if bar is not None:
+            if bar is None:
+                continue
+            if s.moved(code):
                 bar.set_range(lo, hi, values.get(code, lo))
+            else:
+                bar.set_not_moved(values.get(code, lo))
         if self.isComplete() != was:
             self.completeChanged.emit()
 
@@ -265,10 +318,14 @@ class RestPage(QWizardPage):
         lines = []
         for code, stats in sorted(rest.items()):
             cfg = proposal.axis(code)
-            dz = f"{cfg.dead_zone:.3f}" if cfg is not None and cfg.role != ROLE_UNUSED else "—"
+            dz = (
+                f"{cfg.dead_zone * 100:.1f} %"
+                if cfg is not None and cfg.role != ROLE_UNUSED
+                else "—"
+            )
             lines.append(
-                f"{axis_name(code):<12} centre {stats.centre:8.1f}   noise {stats.noise_pp:4d} "
-                f"counts   dead zone {dz}"
+                f"{s.label(code, proposal):<24} centre {stats.centre:8.1f}   noise "
+                f"{stats.noise_pp:4d} counts   dead zone {dz}"
             )
         table = "\n".join(lines)
         if self.table.text() != table:
@@ -288,6 +345,10 @@ class AssignPage(QWizardPage):
         self.setTitle("Assign functions by moving")
         self._index = 0
         self._pause_until = 0.0
+        self._step_start: dict[int, int] = {}  # raw values when the current step began
+        # after a detection, until the control is let go: (axis code, its value at the step's
+        # start, last value seen, when it last moved)
+        self._release: tuple[int, int, int, float] | None = None
         self.results: dict[str, StepDetection | None] = {}
         self.instruction = QLabel()
         self.instruction.setObjectName("stateReason")
@@ -305,6 +366,8 @@ class AssignPage(QWizardPage):
     def initializePage(self) -> None:
         self._index = 0
         self.results = {}
+        self._release = None
+        self._pause_until = 0.0
         self._session.drain()
         self._begin()
 
@@ -323,28 +386,62 @@ class AssignPage(QWizardPage):
             self.completeChanged.emit()
             return
         self.skip_button.setEnabled(True)
-        self.instruction.setText(
-            f"Step {self._index + 1} of {len(s.steps)}: {step_instruction(role, s.kind())}"
-        )
+        self.instruction.setText(self._instruction(role))
+        self._start_step(role)
+
+    def _instruction(self, role: str) -> str:
+        s = self._session
+        return f"Step {self._index + 1} of {len(s.steps)}: {step_instruction(role, s.kind())}"
+
+    def _start_step(self, role: str) -> None:
+        s = self._session
+        assert s.capture is not None
+        self._step_start = dict(s.values)
         s.capture.begin_step(role, +1)
+
+    def waiting_for_let_go(self) -> bool:
+        """True while the last detected control has not been let go yet."""
+        return self._release is not None
 
     def skip(self) -> None:
         role = self.current_role()
         if role is not None:
             self.results[role] = None
             self._index += 1
+            self._release = None
+            self._pause_until = 0.0
             self._begin()
+
+    def _let_go(self, now: float) -> bool:
+        """Has the control of the last step been let go? Back near where its step started
+        (springs back) or still for RELEASE_STILL_S (stays put), and the pause is over."""
+        assert self._release is not None
+        s = self._session
+        code, start, last, since = self._release
+        value = s.values.get(code, last)
+        axis = s.info.axes.get(code) if s.info is not None else None
+        span = max((axis.max - axis.min) if axis is not None else 1, 1)
+        if abs(value - last) > 0.03 * span:  # still moving: restart the stillness clock
+            self._release = (code, start, value, now)
+            since = now
+        if now < self._pause_until:
+            return False
+        back = abs(value - start) <= RELEASE_SHARE * span
+        return back or now - since >= RELEASE_STILL_S
 
     def tick(self) -> None:
         s = self._session
         assert s.capture is not None
         role = self.current_role()
         now = time.monotonic()
-        if role is None or now < self._pause_until:
+        if role is None:
             return
-        if self._pause_until:
-            self._pause_until = 0.0
-            s.capture.begin_step(role, +1)  # start from where the control is now
+        if self._release is not None:
+            if not self._let_go(now):
+                return
+            self._release = None
+            self.instruction.setText(self._instruction(role))  # the note goes with the wait
+            self._start_step(role)  # start from where the control is now
             return
         found = s.capture.detect(s.clock())
         if found is None:
@@ -354,20 +451,23 @@ class AssignPage(QWizardPage):
         except CalibrationError as exc:
             self.instruction.setText(str(exc))
             return
+        start = self._step_start.get(found.code, s.values.get(found.code, 0))
         self._index += 1
-        self._pause_until = now + STEP_PAUSE_S
         self._begin()
         if self.current_role() is not None:
-            self.instruction.setText(self.instruction.text() + "  (let the control go first)")
+            self._pause_until = now + STEP_PAUSE_S
+            value = s.values.get(found.code, start)
+            self._release = (found.code, start, value, now)
+            self.instruction.setText(self.instruction.text() + LET_GO_NOTE)
 
     def _show_results(self) -> None:
         lines = []
         for role, found in self.results.items():
             if found is None:
-                lines.append(f"{role:<16} skipped (keeps the current assignment)")
+                lines.append(f"{role_label(role):<16} skipped (keeps the current assignment)")
             else:
                 inverted = "  inverted" if found.inverted else ""
-                lines.append(f"{role:<16} {axis_name(found.code)}{inverted}")
+                lines.append(f"{axis_label(found.code, role):<24}{inverted}")
         self.done_list.setText("\n".join(lines))
 
     def isComplete(self) -> bool:
@@ -407,13 +507,13 @@ class PreviewPage(QWizardPage):
             lo = 0.0 if cfg.role in ONE_SIDED_ROLES else -1.0
             xs = np.linspace(lo, 1.0, 201)
             pen = pg.mkPen(ROLE_COLOURS.get(cfg.role, theme.TEXT), width=2.5)
-            self.plot.plot(xs, response_curve(cfg, xs), pen=pen, name=cfg.role)
+            self.plot.plot(xs, response_curve(cfg, xs), pen=pen, name=axis_label(code, cfg.role))
             cal = cfg.calibration
             rng = "kernel range" if cal is None else f"{cal.min}..{cal.max}"
             centre = "" if cal is None or cal.centre is None else f" centre {cal.centre:g}"
             lines.append(
-                f"{axis_name(code):<12} {cfg.role:<16} {rng}{centre}  dead zone "
-                f"{cfg.dead_zone:.3f}{'  inverted' if cfg.invert else ''}"
+                f"{axis_label(code, cfg.role):<24} {rng}{centre}  dead zone "
+                f"{cfg.dead_zone * 100:.1f} %{'  inverted' if cfg.invert else ''}"
             )
         self.summary.setText("\n".join(lines))
         self.problems.setText("\n".join(s.capture.problems()))

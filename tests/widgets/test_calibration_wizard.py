@@ -206,3 +206,109 @@ def test_pedals_alone_can_be_calibrated(qtbot):
     assert set(wizard.range_page.bars) == set(DEMO_PEDALS.axes)
     assert wizard.session.steps == ["yaw", "toe_brake_left", "toe_brake_right"]
     wizard.reject()
+
+
+ABS_THROTTLE = 0x06
+
+
+def test_axes_are_shown_by_function_then_raw_code(qtbot):
+    core = FakeCore({"demo:stick": DEMO_STICK})
+    wizard = CalibrationWizard(core, "demo:stick", rest_s=0.3)
+    qtbot.addWidget(wizard)
+    wizard.show()
+    assert "Roll (ABS_X)" in wizard.device_page.note.text()
+    wizard.next()
+    labels = {code: bar.label() for code, bar in wizard.range_page.bars.items()}
+    assert labels[ABS_X] == "Roll (ABS_X)"
+    assert labels[ABS_Y] == "Pitch (ABS_Y)"
+    assert labels[ABS_RZ] == "Yaw (ABS_RZ)"
+    wizard.reject()
+
+
+def test_range_labels_fit_even_for_wide_kernel_ranges(qtbot):
+    from app.widgets.range_bar import RangeBar
+
+    for lo, hi, label in ((0, 16383, "Throttle (ABS_THROTTLE)"),
+                          (-32768, 32767, "Right toe brake (ABS_RZ)")):  # fmt: skip
+        bar = RangeBar(label, lo, hi)
+        qtbot.addWidget(bar)
+        bar.resize(bar.minimumSizeHint())
+        bar.set_range(lo, hi, hi)  # the widest text: the whole range seen
+        assert bar.text_fits(), (label, bar.width())
+        assert bar.range_text() == f"{lo}..{hi} / {lo}..{hi}"
+    # In the wizard at its default size, in the cockpit's style (its font decides the widths),
+    # every bar has room for its text.
+    core = FakeCore({"demo:stick": DEMO_STICK})
+    wizard = CalibrationWizard(core, "demo:stick", rest_s=0.3)
+    wizard.setStyleSheet((xdg.resources_dir() / "cockpit.qss").read_text(encoding="utf-8"))
+    qtbot.addWidget(wizard)
+    wizard.show()
+    wizard.next()
+    qtbot.waitUntil(lambda: all(b.width() > 0 for b in wizard.range_page.bars.values()))
+    assert all(b.text_fits() for b in wizard.range_page.bars.values())
+    wizard.reject()
+
+
+class ThrottlePilot(ScriptedPilot):
+    def set_throttle(self, value: int) -> None:
+        with self._lock:
+            self.values[ABS_THROTTLE] = value
+
+
+@pytest.mark.parametrize("rest", [0, 254])  # idle at the low end; or at the high end while
+def test_throttle_shows_no_range_until_it_is_moved(qtbot, rest):  # the kernel still says 0
+    core = FakeCore({"demo:throttle": DEMO_THROTTLE})
+    assert DEMO_THROTTLE.axes[ABS_THROTTLE].value == 0
+    wizard = CalibrationWizard(core, "demo:throttle", rest_s=0.3)
+    qtbot.addWidget(wizard)
+    wizard.show()
+    with ThrottlePilot(core, "demo:throttle", {ABS_THROTTLE: rest}) as pilot:
+        wizard.next()
+        bar = wizard.range_page.bars[ABS_THROTTLE]
+        qtbot.waitUntil(lambda: wizard.session.values.get(ABS_THROTTLE, 0) >= rest, timeout=2000)
+        qtbot.wait(150)  # several reports of the resting lever (with a count of noise)
+        assert bar.captured_share() == 0.0, bar.range_text()
+        assert bar.range_text().startswith("move it")
+        assert not wizard.range_page.isComplete()
+        for value in (rest, 128, 255 - rest):
+            pilot.set_throttle(value)
+            qtbot.wait(60)
+        qtbot.waitUntil(lambda: bar.captured_share() > 0.9, timeout=2000)
+        assert not bar.range_text().startswith("move it")
+    wizard.reject()
+
+
+def test_let_the_control_go_note_clears_once_it_is_let_go(qtbot):
+    core = FakeCore({"demo:stick": DEMO_STICK})
+    wizard = CalibrationWizard(core, "demo:stick", rest_s=0.3)
+    qtbot.addWidget(wizard)
+    wizard.show()
+    rest = {ABS_X: 530, ABS_Y: 498, ABS_RZ: 512}
+    with ScriptedPilot(core, "demo:stick", rest) as pilot:
+        wizard.next()
+        for x, y, rz in ((20, 500, 512), (1010, 500, 512), (512, 15, 40), (512, 1000, 1000)):
+            pilot.set(x=x, y=y, rz=rz)
+            qtbot.wait(60)
+        pilot.set(x=530, y=498, rz=512)
+        qtbot.waitUntil(wizard.range_page.isComplete, timeout=2000)
+        wizard.next()
+        qtbot.waitUntil(wizard.rest_page.isComplete, timeout=3000)
+        wizard.next()
+        page = wizard.assign_page
+        pilot.set(x=1000)  # "push the stick fully right" … and keep holding it
+        qtbot.waitUntil(lambda: "roll" in page.results, timeout=3000)
+        assert "let the control go first" in page.instruction.text()
+        qtbot.wait(700)  # past the pause, still held right: the note stays
+        assert page.waiting_for_let_go()
+        assert "let the control go first" in page.instruction.text()
+        pilot.set(x=530)  # let go: it springs back
+        qtbot.waitUntil(lambda: not page.waiting_for_let_go(), timeout=2000)
+        assert "let the control go first" not in page.instruction.text()
+        assert page.current_role() == "pitch" and "Step 2 of 3" in page.instruction.text()
+        # A control that stays where it was put (like a throttle): still counts as let go.
+        pilot.set(y=20)
+        qtbot.waitUntil(lambda: "pitch" in page.results, timeout=3000)
+        assert page.waiting_for_let_go()
+        qtbot.waitUntil(lambda: not page.waiting_for_let_go(), timeout=4000)
+        assert "let the control go first" not in page.instruction.text()
+    wizard.reject()
