@@ -206,9 +206,8 @@ class MainWindow(QMainWindow):
 
         self.connections = ConnectionsPanel(self.settings)
         self.connections.apply_requested.connect(self.apply_connection)
-        self.log_panel = LogPanel(
-            Path(self.settings.log_dir) if self.settings.log_dir else xdg.data_dir()
-        )
+        self.log_panel = LogPanel(self._log_folder())
+        self.log_panel.folder_changed.connect(self._log_folder_chosen)
         self.log_panel.start_requested.connect(self.start_log)
         self.log_panel.stop_requested.connect(lambda: self._command("stop_log"))
         self.log_panel.open_requested.connect(self.open_playback)
@@ -517,11 +516,23 @@ class MainWindow(QMainWindow):
     def _input_failed(self, message: str) -> None:
         self._show_startup_error(f"The input thread stopped: {message}. Press Look again.")
 
+    def _log_folder(self) -> Path:
+        """Where session logs go: --log-dir, else the remembered folder, else the default."""
+        if self.options.log_dir is not None:
+            return Path(self.options.log_dir)
+        if self.settings.log_dir:
+            return Path(self.settings.log_dir).expanduser()
+        return xdg.data_dir() / "sessions"  # the session log's own default
+
+    def _log_folder_chosen(self, path: Path) -> None:
+        self.settings.log_dir = str(path)
+        self._save_settings()
+        self.statusBar().showMessage(f"session logs go to {path}", STATUS_MESSAGE_MS)
+
     def start_log(self) -> None:
         if self.core is None:
             return
-        directory = Path(self.settings.log_dir) if self.settings.log_dir else None
-        path = self.core.start_log(directory)
+        path = self.core.start_log(self.log_panel.folder())
         if path is not None:
             self.statusBar().showMessage(f"logging to {path}", STATUS_MESSAGE_MS)
 

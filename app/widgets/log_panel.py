@@ -1,5 +1,6 @@
-"""Session logging and playback controls: Start / Stop, file, rows, errors; open a log and
-play it back (play / pause, time slider).
+"""Session logging and playback controls: the folder logs go to (chosen here, remembered by the
+window in the settings), Start / Stop, file, rows, errors; open a log and play it back (play /
+pause, time slider).
 
 Shows the log writer's status and emits the operator's requests; it never writes or reads a
 log file itself (the core writes; app.core.logs.analysis reads).
@@ -7,6 +8,7 @@ log file itself (the core writes; app.core.logs.analysis reads).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from PySide6.QtCore import Qt, Signal
@@ -36,10 +38,23 @@ class LogPanel(QWidget):
     play_toggled = Signal(bool)
     seek_requested = Signal(float)  # seconds from the start of the log
     live_requested = Signal()
+    folder_changed = Signal(object)  # Path: the operator chose where logs go
 
     def __init__(self, log_dir: Path, parent: QWidget | None = None) -> None:
         super().__init__(parent)
-        self._log_dir = log_dir
+        self._log_dir = Path(log_dir)
+        self.folder_label = QLabel()
+        self.folder_label.setWordWrap(True)
+        self.folder_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.folder_button = QPushButton("Folder…")
+        self.folder_button.setToolTip(
+            "Choose the folder session logs are written to; it is remembered for the next start."
+        )
+        self.folder_button.clicked.connect(self._choose_folder)
+        self.folder_note = QLabel()
+        self.folder_note.setObjectName("error")
+        self.folder_note.setWordWrap(True)
+        self._show_folder()
         self.start_button = QPushButton("Start logging")
         self.stop_button = QPushButton("Stop logging")
         self.stop_button.setEnabled(False)
@@ -70,13 +85,20 @@ class LogPanel(QWidget):
         self.playback_file.setWordWrap(True)
 
         grid = QGridLayout()
-        grid.addWidget(self.start_button, 0, 0)
-        grid.addWidget(self.stop_button, 0, 1)
-        grid.addWidget(QLabel("File"), 1, 0)
-        grid.addWidget(self.path_label, 1, 1)
-        grid.addWidget(QLabel("Rows"), 2, 0)
-        grid.addWidget(self.rows_label, 2, 1)
-        grid.addWidget(self.error_label, 3, 0, 1, 2)
+        grid.addWidget(QLabel("Folder"), 0, 0)
+        folder = QHBoxLayout()
+        folder.addWidget(self.folder_label, 1)
+        folder.addWidget(self.folder_button)
+        grid.addLayout(folder, 0, 1)
+        grid.addWidget(self.folder_note, 1, 0, 1, 2)
+        grid.addWidget(self.start_button, 2, 0)
+        grid.addWidget(self.stop_button, 2, 1)
+        grid.addWidget(QLabel("File"), 3, 0)
+        grid.addWidget(self.path_label, 3, 1)
+        grid.addWidget(QLabel("Rows"), 4, 0)
+        grid.addWidget(self.rows_label, 4, 1)
+        grid.addWidget(self.error_label, 5, 0, 1, 2)
+        grid.setColumnStretch(1, 1)
         playback = QHBoxLayout()
         playback.addWidget(self.open_button)
         playback.addWidget(self.play_button)
@@ -92,12 +114,45 @@ class LogPanel(QWidget):
         layout.addWidget(self.playback_file)
         layout.addStretch(1)
 
+    # ------------------------------------------------------------------ the folder
+    def folder(self) -> Path:
+        """Where the next session log is written."""
+        return self._log_dir
+
+    def set_folder(self, path: Path) -> None:
+        self._log_dir = Path(path)
+        self._show_folder()
+
+    def _show_folder(self) -> None:
+        text = str(self._log_dir)
+        _set_text(self.folder_label, text)
+        self.folder_label.setToolTip(text)
+
+    def _choose_folder(self) -> None:
+        start = self._log_dir if self._log_dir.is_dir() else Path.home()
+        name = QFileDialog.getExistingDirectory(self, "Folder for session logs", str(start))
+        if not name:
+            return  # cancelled: nothing changes
+        path = Path(name)
+        if not os.access(path, os.W_OK | os.X_OK):
+            _set_text(
+                self.folder_note,
+                f"{path} is not writable: choose another folder (logs stay in {self._log_dir}).",
+            )
+            return
+        _set_text(self.folder_note, "")
+        self.set_folder(path)
+        self.folder_changed.emit(path)
+
+    # ------------------------------------------------------------------ the log
     def set_log_status(
         self, *, active: bool, path: Path | None, rows_written: int, rows_dropped: int, error: str
     ) -> None:
         if self.start_button.isEnabled() == active:
             self.start_button.setEnabled(not active)
             self.stop_button.setEnabled(active)
+            # A log that is open stays where it is; the folder is for the next one.
+            self.folder_button.setEnabled(not active)
         if path is None:
             _set_text(self.path_label, "not logging")
         else:
