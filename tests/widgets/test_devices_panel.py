@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import pytest
 from PySide6.QtGui import QColor
@@ -203,3 +203,42 @@ def test_snapshot_carries_profile_origin_and_held_buttons():
         if thread.is_alive():
             thread.join(timeout=3)
         core.stop()
+
+
+def test_in_the_window_a_flying_demo_device_flashes_its_row(qtbot, tmp_path):
+    from app.core.input.demo import demo_sources
+    from app.main_window import MainWindow, StartOptions
+    from app.settings import GuiSettings
+    from tests.test_main_window import shifted_demo_clock
+
+    def rolling_into_the_turn(config):  # the demo script 19.6 s in: the stick starts to roll
+        core = CockpitCore(replace(config, sources=[]))
+        start = core.start
+
+        def start_with_demo() -> None:
+            start()
+            for source in demo_sources(clock=shifted_demo_clock(19.6)):
+                core.add_source(source)
+
+        core.start = start_with_demo
+        return core
+
+    w = MainWindow(
+        GuiSettings(),
+        StartOptions(sources=()),
+        settings_file=tmp_path / "settings.json",
+        core_factory=rolling_into_the_turn,
+    )
+    qtbot.addWidget(w)
+    w.resize(1600, 1000)
+    w.show()
+    try:
+        assert w.start_core(), w.startup_label.text()
+        qtbot.waitUntil(lambda: len(w.devices.rows()) == 3, timeout=5000)
+        badges = {w.devices.table.item(r, DevicesPanel.BADGE).text() for r in range(3)}
+        assert badges == {"SHIPPED"}  # the demo devices have shipped profiles
+        stick = next(r.device_id for r in w.devices.rows() if r.kind == "stick")
+        qtbot.waitUntil(lambda: stick in w.devices.flashing(), timeout=5000)
+        assert w.devices.table.item(0, 0).toolTip().startswith("Motion Cockpit Demo")
+    finally:
+        w.stop_core()
