@@ -60,6 +60,7 @@ from app.core.xdg import user_profiles_dir
 from app.widgets import theme
 from app.widgets.range_bar import RangeBar
 from app.widgets.tuning_panel import axis_label, response_curve, role_label
+from app.widgets.value_label import MessageLabel
 
 REFRESH_MS = 33  # ≤ 60 Hz page refresh
 REST_S = 2.0  # how long the pilot holds still for centre and noise
@@ -350,9 +351,9 @@ class AssignPage(QWizardPage):
         # start, last value seen, when it last moved)
         self._release: tuple[int, int, int, float] | None = None
         self.results: dict[str, StepDetection | None] = {}
-        self.instruction = QLabel()
+        # Reserved height: a longer instruction or the let-go note never moves what is below.
+        self.instruction = MessageLabel(3)
         self.instruction.setObjectName("stateReason")
-        self.instruction.setWordWrap(True)
         self.done_list = QLabel()
         self.done_list.setObjectName("value")
         self.skip_button = QPushButton("Skip this step")
@@ -529,9 +530,8 @@ class SavePage(QWizardPage):
         self.name.textChanged.connect(self._show_target)
         self.target = QLabel()
         self.target.setWordWrap(True)
-        self.error = QLabel()
+        self.error = MessageLabel(2)
         self.error.setObjectName("error")
-        self.error.setWordWrap(True)
         form = QFormLayout(self)
         form.addRow("Brand / model", self.name)
         form.addRow("File", self.target)

@@ -23,6 +23,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.widgets.value_label import MessageLabel
+
 SLIDER_STEPS_PER_S = 100
 
 
@@ -51,9 +53,13 @@ class LogPanel(QWidget):
             "Choose the folder session logs are written to; it is remembered for the next start."
         )
         self.folder_button.clicked.connect(self._choose_folder)
-        self.folder_note = QLabel()
-        self.folder_note.setObjectName("error")
-        self.folder_note.setWordWrap(True)
+        # One reserved two-line message area for a refused folder and the log's own error, so
+        # neither moves the controls below when it appears.
+        self.error_label = MessageLabel(2)
+        self.error_label.setObjectName("error")
+        self.folder_note = self.error_label
+        self._folder_problem = ""
+        self._log_error = ""
         self._show_folder()
         self.start_button = QPushButton("Start logging")
         self.stop_button = QPushButton("Stop logging")
@@ -64,9 +70,6 @@ class LogPanel(QWidget):
         self.path_label.setWordWrap(True)
         self.path_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.rows_label = QLabel("—")
-        self.error_label = QLabel()
-        self.error_label.setObjectName("error")
-        self.error_label.setWordWrap(True)
 
         self.open_button = QPushButton("Open log…")
         self.open_button.clicked.connect(self._choose_file)
@@ -90,14 +93,13 @@ class LogPanel(QWidget):
         folder.addWidget(self.folder_label, 1)
         folder.addWidget(self.folder_button)
         grid.addLayout(folder, 0, 1)
-        grid.addWidget(self.folder_note, 1, 0, 1, 2)
-        grid.addWidget(self.start_button, 2, 0)
-        grid.addWidget(self.stop_button, 2, 1)
-        grid.addWidget(QLabel("File"), 3, 0)
-        grid.addWidget(self.path_label, 3, 1)
-        grid.addWidget(QLabel("Rows"), 4, 0)
-        grid.addWidget(self.rows_label, 4, 1)
-        grid.addWidget(self.error_label, 5, 0, 1, 2)
+        grid.addWidget(self.start_button, 1, 0)
+        grid.addWidget(self.stop_button, 1, 1)
+        grid.addWidget(QLabel("File"), 2, 0)
+        grid.addWidget(self.path_label, 2, 1)
+        grid.addWidget(QLabel("Rows"), 3, 0)
+        grid.addWidget(self.rows_label, 3, 1)
+        grid.addWidget(self.error_label, 4, 0, 1, 2)
         grid.setColumnStretch(1, 1)
         playback = QHBoxLayout()
         playback.addWidget(self.open_button)
@@ -135,12 +137,13 @@ class LogPanel(QWidget):
             return  # cancelled: nothing changes
         path = Path(name)
         if not os.access(path, os.W_OK | os.X_OK):
-            _set_text(
-                self.folder_note,
-                f"{path} is not writable: choose another folder (logs stay in {self._log_dir}).",
+            self._folder_problem = (
+                f"{path} is not writable: choose another folder (logs stay in {self._log_dir})."
             )
+            self._show_message()
             return
-        _set_text(self.folder_note, "")
+        self._folder_problem = ""
+        self._show_message()
         self.set_folder(path)
         self.folder_changed.emit(path)
 
@@ -159,7 +162,12 @@ class LogPanel(QWidget):
             _set_text(self.path_label, str(path) if active else f"{path} (closed)")
         rows = f"{rows_written} written" + (f", {rows_dropped} DROPPED" if rows_dropped else "")
         _set_text(self.rows_label, rows)
-        _set_text(self.error_label, error)
+        if error != self._log_error:
+            self._log_error = error
+            self._show_message()
+
+    def _show_message(self) -> None:
+        self.error_label.set_message(self._folder_problem or self._log_error)
 
     def set_playback(
         self, *, path: Path | None, duration_s: float, position_s: float, playing: bool

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QEvent, Qt, Signal
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -30,7 +30,6 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QPushButton,
-    QSizePolicy,
     QVBoxLayout,
     QWidget,
 )
@@ -52,6 +51,7 @@ from app.core.processing.profiles import (
 )
 from app.core.types import ROLE_UNUSED, DeviceInfo
 from app.widgets import theme
+from app.widgets.value_label import MessageLabel
 
 CURVE_SAMPLES = 201
 MARKER_RADIUS_PX = 6.0
@@ -210,14 +210,9 @@ class TuningPanel(QWidget):
 
         self.save_button = QPushButton("Save profile")
         self.save_button.clicked.connect(self.save)
-        self.message = QLabel()
-        self.message.setWordWrap(True)
+        # Reserved height: "saved …" or an error never moves the form.
+        self.message = MessageLabel(MESSAGE_LINES)
         self.message.setObjectName("tuningMessage")
-        self.message.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
-        self.message.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
-        # Reserved height and an ignored width hint: "saved …" or an error never moves the form.
-        self.message.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
-        self._fit_message_height()
 
         self.plot = pg.PlotWidget(background=theme.BACKGROUND)
         self.plot.setMenuEnabled(False)
@@ -278,23 +273,9 @@ class TuningPanel(QWidget):
         layout.addWidget(self.plot, 1)
         self._set_enabled(False)
 
-    def _fit_message_height(self) -> None:
-        lines = self.message.fontMetrics().lineSpacing() * MESSAGE_LINES
-        margins = self.message.contentsMargins()
-        height = lines + margins.top() + margins.bottom() + 4
-        if self.message.height() != height or self.message.minimumHeight() != height:
-            self.message.setFixedHeight(height)
-
-    def changeEvent(self, event: QEvent) -> None:
-        super().changeEvent(event)
-        if event.type() in (QEvent.Type.FontChange, QEvent.Type.StyleChange):
-            self._fit_message_height()  # the style sheet's font decides the reserved height
-
     def set_message(self, text: str) -> None:
         """Show `text` in the reserved message area (full text in its tooltip when long)."""
-        if self.message.text() != text:
-            self.message.setText(text)
-            self.message.setToolTip(text)
+        self.message.set_message(text)
 
     # ------------------------------------------------------------------ data in
     def set_core(self, core: Any | None) -> None:

@@ -11,7 +11,7 @@ text; it never computes the values it is given.
 from __future__ import annotations
 
 from PySide6.QtCore import QEvent, Qt
-from PySide6.QtWidgets import QLabel, QWidget
+from PySide6.QtWidgets import QLabel, QSizePolicy, QWidget
 
 QWIDGETSIZE_MAX = (1 << 24) - 1
 
@@ -48,3 +48,39 @@ class ValueLabel(QLabel):
             self.setMinimumSize(0, 0)
             self.setMaximumSize(QWIDGETSIZE_MAX, QWIDGETSIZE_MAX)
             self._fit()
+
+
+class MessageLabel(QLabel):
+    """A word-wrapped message ("saved …", an error) in an area of `lines` lines that is
+    reserved whether a message is shown or not, so a message appearing never moves the widgets
+    around it. The full text is also the tooltip (a longer message is cut at the area)."""
+
+    def __init__(self, lines: int = 2, parent: QWidget | None = None) -> None:
+        super().__init__("", parent)
+        self._lines = lines
+        self.setWordWrap(True)
+        self.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
+        self.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        # Ignored width: a long message wraps inside the column instead of widening it.
+        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+        self._fit()
+
+    def set_message(self, text: str) -> None:
+        if text != self.text():
+            self.setText(text)
+            self.setToolTip(text)
+
+    def reserved_lines(self) -> int:
+        return self._lines
+
+    def _fit(self) -> None:
+        margins = self.contentsMargins()
+        height = self.fontMetrics().lineSpacing() * self._lines + margins.top() + margins.bottom()
+        height += 2 * self.margin() + 4
+        if self.minimumHeight() != height or self.maximumHeight() != height:
+            self.setFixedHeight(height)
+
+    def changeEvent(self, event: QEvent) -> None:
+        super().changeEvent(event)
+        if event.type() in (QEvent.Type.FontChange, QEvent.Type.StyleChange):
+            self._fit()  # the style sheet's font decides the reserved height

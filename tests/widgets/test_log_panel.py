@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
-from PySide6.QtWidgets import QFileDialog
+from PySide6.QtWidgets import QApplication, QFileDialog
 
 from app.main_window import MainWindow, StartOptions
 from app.settings import GuiSettings, load_settings
@@ -81,3 +81,30 @@ def test_the_chosen_folder_is_remembered_and_logs_are_written_there(qtbot, tmp_p
     again = MainWindow(saved, StartOptions(sources=("demo",)), settings_file=settings_file)
     qtbot.addWidget(again)
     assert again.log_panel.folder() == Path(str(chosen))
+
+
+def test_a_log_error_does_not_move_the_playback_controls(qtbot, tmp_path):
+    panel = LogPanel(tmp_path)
+    qtbot.addWidget(panel)
+    panel.resize(500, panel.minimumSizeHint().height())  # tight, as in a small window's tab
+    panel.show()
+    qtbot.waitExposed(panel)
+
+    def geometry():
+        QApplication.processEvents()
+        return [w.geometry() for w in (panel.open_button, panel.slider, panel.time_label)]
+
+    panel.set_log_status(
+        active=False, path=tmp_path / "s.csv", rows_written=10, rows_dropped=0, error=""
+    )
+    before = geometry()
+    hints = (panel.sizeHint(), panel.minimumSizeHint())
+    panel.set_log_status(
+        active=False, path=tmp_path / "s.csv", rows_written=10, rows_dropped=0,
+        error="session log stopped: writing /home/pilot/.local/share/motion-cockpit/sessions/"
+        "session-2026-12-16.csv: No space left on device (ENOSPC) — free some space",
+    )  # fmt: skip
+    assert "ENOSPC" in panel.error_label.text()
+    assert geometry() == before
+    # nor asks the window for more room (what makes the whole window's layout jump)
+    assert (panel.sizeHint(), panel.minimumSizeHint()) == hints
