@@ -55,7 +55,7 @@ from app.widgets.value_label import MessageLabel
 
 CURVE_SAMPLES = 201
 MARKER_RADIUS_PX = 6.0
-MESSAGE_LINES = 3  # the message area keeps this height, so a message never moves the form
+MESSAGE_LINES = 2  # the message area keeps this height, so a message never moves the form
 
 # The functions as the pilot knows them; the raw code follows in brackets: "Roll (ABS_X)".
 ROLE_LABELS = {
@@ -265,12 +265,16 @@ class TuningPanel(QWidget):
         self.save_button.setToolTip(TIPS["save"])
         left = QVBoxLayout()
         left.addLayout(form)
-        left.addWidget(self.save_button)
-        left.addWidget(self.message)
         left.addStretch(1)
+        # Save and its message sit under the curve: the form column sets the tab's height, so
+        # the reserved message lines cost the plot a little height, not the window.
+        right = QVBoxLayout()
+        right.addWidget(self.plot, 1)
+        right.addWidget(self.save_button)
+        right.addWidget(self.message)
         layout = QHBoxLayout(self)
         layout.addLayout(left, 1)
-        layout.addWidget(self.plot, 1)
+        layout.addLayout(right, 1)
         self._set_enabled(False)
 
     def set_message(self, text: str) -> None:
@@ -300,7 +304,14 @@ class TuningPanel(QWidget):
         self._loading = True
         self.device.clear()
         for d in devices:
-            self.device.addItem(f"{d.info.identity.name} ({d.info.kind.value})", d.device_id)
+            # The name alone fits the form; class, node and USB id are in the item's tooltip.
+            self.device.addItem(d.info.identity.name, d.device_id)
+            self.device.setItemData(
+                self.device.count() - 1,
+                f"{d.info.identity.name}\n{d.info.kind.value}, {d.info.path}, USB "
+                f"{d.info.identity.usb_id}",
+                Qt.ItemDataRole.ToolTipRole,
+            )
         self._loading = False
         index = ids.index(current) if current in ids else 0
         if ids:
