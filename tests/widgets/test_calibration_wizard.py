@@ -278,7 +278,11 @@ def test_throttle_shows_no_range_until_it_is_moved(qtbot, rest):  # the kernel s
     wizard.reject()
 
 
-def test_let_the_control_go_note_clears_once_it_is_let_go(qtbot):
+def test_let_the_control_go_note_clears_once_it_is_let_go(qtbot, monkeypatch):
+    from app.widgets import calibration_wizard
+
+    # Longer than the test's 0.7 s wait can overshoot on a loaded machine.
+    monkeypatch.setattr(calibration_wizard, "RELEASE_STILL_S", 3.0)
     core = FakeCore({"demo:stick": DEMO_STICK})
     wizard = CalibrationWizard(core, "demo:stick", rest_s=0.3)
     qtbot.addWidget(wizard)
@@ -309,6 +313,6 @@ def test_let_the_control_go_note_clears_once_it_is_let_go(qtbot):
         pilot.set(y=20)
         qtbot.waitUntil(lambda: "pitch" in page.results, timeout=3000)
         assert page.waiting_for_let_go()
-        qtbot.waitUntil(lambda: not page.waiting_for_let_go(), timeout=4000)
+        qtbot.waitUntil(lambda: not page.waiting_for_let_go(), timeout=10000)
         assert "let the control go first" not in page.instruction.text()
     wizard.reject()

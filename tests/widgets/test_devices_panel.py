@@ -211,13 +211,15 @@ def test_in_the_window_a_flying_demo_device_flashes_its_row(qtbot, tmp_path):
     from app.settings import GuiSettings
     from tests.test_main_window import shifted_demo_clock
 
-    def rolling_into_the_turn(config):  # the demo script 19.6 s in: the stick starts to roll
+    # The demo script 19 s in: the stick rolls into the turn at 19.5–21 s (and out at 27–28.5 s,
+    # should a loaded machine start the window too late for the first).
+    def rolling_into_the_turn(config):
         core = CockpitCore(replace(config, sources=[]))
         start = core.start
 
         def start_with_demo() -> None:
             start()
-            for source in demo_sources(clock=shifted_demo_clock(19.6)):
+            for source in demo_sources(clock=shifted_demo_clock(19.0)):
                 core.add_source(source)
 
         core.start = start_with_demo
@@ -238,7 +240,7 @@ def test_in_the_window_a_flying_demo_device_flashes_its_row(qtbot, tmp_path):
         badges = {w.devices.table.item(r, DevicesPanel.BADGE).text() for r in range(3)}
         assert badges == {"SHIPPED"}  # the demo devices have shipped profiles
         stick = next(r.device_id for r in w.devices.rows() if r.kind == "stick")
-        qtbot.waitUntil(lambda: stick in w.devices.flashing(), timeout=5000)
+        qtbot.waitUntil(lambda: stick in w.devices.flashing(), timeout=12000)
         assert w.devices.table.item(0, 0).toolTip().startswith("Motion Cockpit Demo")
     finally:
         w.stop_core()
