@@ -168,6 +168,16 @@ def _role_in(profile: Profile | None, code: int) -> str | None:
     return cfg.role if cfg is not None and cfg.role != ROLE_UNUSED else None
 
 
+def _origin_note(status: Any) -> str:
+    origin = getattr(status, "profile_origin", "")
+    return {
+        "user": " (yours)",
+        "shipped": " (shipped with the app; saving makes your own copy)",
+        "generic": " (generic: no profile matched this device)",
+        "file": " (from --profile)",
+    }.get(origin, "")
+
+
 class DevicePage(QWizardPage):
     def __init__(self, session: _Session, device_id: str | None) -> None:
         super().__init__()
@@ -204,7 +214,8 @@ class DevicePage(QWizardPage):
             axis_label(c, _role_in(base, c)) for c in sorted(status.info.axes) if c not in HAT_CODES
         )
         self.note.setText(
-            f"Axes: {axes or 'none'}. Current profile: {status.profile_name or 'generic'}. "
+            f"Axes: {axes or 'none'}. Current profile: {status.profile_name or 'generic'}"
+            f"{_origin_note(status)}. "
             "Nothing is saved until the last page."
         )
         self.completeChanged.emit()
