@@ -206,9 +206,8 @@ class MainWindow(QMainWindow):
 
         self.connections = ConnectionsPanel(self.settings)
         self.connections.apply_requested.connect(self.apply_connection)
-        self.log_panel = LogPanel(
-            Path(self.settings.log_dir) if self.settings.log_dir else xdg.data_dir()
-        )
+        self.log_panel = LogPanel(self._log_folder())
+        self.log_panel.folder_changed.connect(self._log_folder_chosen)
         self.log_panel.start_requested.connect(self.start_log)
         self.log_panel.stop_requested.connect(lambda: self._command("stop_log"))
         self.log_panel.open_requested.connect(self.open_playback)
@@ -517,11 +516,23 @@ class MainWindow(QMainWindow):
     def _input_failed(self, message: str) -> None:
         self._show_startup_error(f"The input thread stopped: {message}. Press Look again.")
 
+    def _log_folder(self) -> Path:
+        """Where session logs go: --log-dir, else the remembered folder, else the default."""
+        if self.options.log_dir is not None:
+            return Path(self.options.log_dir)
+        if self.settings.log_dir:
+            return Path(self.settings.log_dir).expanduser()
+        return xdg.data_dir() / "sessions"  # the session log's own default
+
+    def _log_folder_chosen(self, path: Path) -> None:
+        self.settings.log_dir = str(path)
+        self._save_settings()
+        self.statusBar().showMessage(f"session logs go to {path}", STATUS_MESSAGE_MS)
+
     def start_log(self) -> None:
         if self.core is None:
             return
-        directory = Path(self.settings.log_dir) if self.settings.log_dir else None
-        path = self.core.start_log(directory)
+        path = self.core.start_log(self.log_panel.folder())
         if path is not None:
             self.statusBar().showMessage(f"logging to {path}", STATUS_MESSAGE_MS)
 
@@ -612,6 +623,8 @@ class MainWindow(QMainWindow):
         if self.playback is None:
             self._refresh_controls(snap)
         self._refresh_devices(snap.devices)
+        # Identify: a device that moves flashes its row (compared at 10 Hz inside the panel).
+        self.devices.note_activity(snap.axes, snap.devices, time.monotonic())
         state = snap.safety_state.value
         if state != self._last_state:
             self._last_state = state
@@ -677,7 +690,10 @@ class MainWindow(QMainWindow):
         self.pedals.set_values(values["yaw"], values["toe_brake_left"], values["toe_brake_right"])
 
     def _refresh_devices(self, devices: tuple) -> None:
-        key = tuple((d.device_id, d.profile_name, d.state, d.roles) for d in devices)
+        key = tuple(
+            (d.device_id, d.profile_name, d.state, d.roles, getattr(d, "profile_origin", ""))
+            for d in devices
+        )
         if key == self._devices_key:
             return
         self._devices_key = key
@@ -689,6 +705,9 @@ class MainWindow(QMainWindow):
                 profile=d.profile_name or "generic",
                 state=d.state,
                 usb_id=d.info.identity.usb_id,
+                node=d.info.path,
+                phys=d.info.identity.phys,
+                origin=getattr(d, "profile_origin", ""),
             )
             for d in devices
         ]
