@@ -438,7 +438,8 @@ def test_tuning_reloads_after_the_wizard_saves_and_never_pushes_old_values(qtbot
     for code, cfg in wizard_profile.axes.items():
         pipeline.update_axis_config("tm", code, cfg)
     assert panel.axis_code() == 0  # the same axis stays selected
-    assert panel.dead_zone.value() == pytest.approx(0.2) != pytest.approx(old_dz)
+    # The field shows percent (20 %) of the profile's fraction (0.2).
+    assert panel.dead_zone.value() == pytest.approx(20.0) != pytest.approx(old_dz)
     # Editing another field pushes the new dead zone, not the old one.
     pushed = []
     panel.config_changed.connect(lambda device_id, code, cfg: pushed.append(cfg))
