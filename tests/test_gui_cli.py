@@ -93,3 +93,89 @@ def test_no_display_says_what_to_do_instead():
     )
     assert proc.returncode == 2
     assert "no display" in proc.stderr and "motion-cockpit bridge" in proc.stderr
+
+
+# ---------------------------------------------------------------- first start: xcb libraries
+def _loader_without(*absent: str):
+    def load(soname: str) -> object:
+        if soname in absent:
+            raise OSError(f"{soname}: cannot open shared object file: No such file or directory")
+        return object()
+
+    return load
+
+
+def test_missing_xcb_library_is_named_with_the_install_lines():
+    from app.platform_check import check_xcb
+
+    message = check_xcb({"DISPLAY": ":0"}, _loader_without("libxcb-cursor.so.0"))
+    assert "libxcb-cursor.so.0" in message
+    assert "apt-get install libxcb-cursor0" in message
+    assert "dnf install xcb-util-cursor" in message and "pacman -S xcb-util-cursor" in message
+    assert check_xcb({"DISPLAY": ":0"}, _loader_without()) == ""  # all there: nothing to say
+    # Two missing that come from one Arch/Fedora package: one line each, the package once.
+    both = check_xcb({"DISPLAY": ":0"}, _loader_without("libGL.so.1", "libEGL.so.1"))
+    assert "apt-get install libgl1 libegl1" in both
+    assert "pacman -S libglvnd\n" in both
+
+
+def test_xcb_check_only_when_qt_will_use_xcb():
+    from app.platform_check import check_xcb, uses_xcb
+
+    nothing = _loader_without(*(f"lib{n}" for n in ("xcb.so.1", "xcb-cursor.so.0")))
+    assert check_xcb({"QT_QPA_PLATFORM": "offscreen", "DISPLAY": ":0"}, nothing) == ""
+    assert check_xcb({"QT_QPA_PLATFORM": "wayland"}, nothing) == ""
+    wayland_session = {
+        "DISPLAY": ":0",
+        "WAYLAND_DISPLAY": "wayland-0",
+        "XDG_SESSION_TYPE": "wayland",
+    }
+    assert not uses_xcb(wayland_session)
+    assert uses_xcb({"DISPLAY": ":0"})
+    assert uses_xcb({"QT_QPA_PLATFORM": "xcb;wayland"})
+    assert uses_xcb({"QT_QPA_PLATFORM": "xcb:display=:1"})
+    assert not uses_xcb({})
+
+
+def test_run_gui_prints_the_message_and_exits_before_qt(monkeypatch, capsys):
+    import app.platform_check as platform_check
+    from app.commands.gui import run_gui
+
+    monkeypatch.delenv("QT_QPA_PLATFORM", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr(platform_check, "_load", _loader_without("libxcb-icccm.so.4"))
+    assert run_gui(build_parser().parse_args(["--demo"])) == 3
+    err = capsys.readouterr().err
+    assert err.count("motion-cockpit:") == 1  # one message, not Qt's abort
+    assert "libxcb-icccm.so.4" in err and "apt-get install libxcb-icccm4" in err
+
+
+def test_xcb_table_covers_what_the_installed_wheel_links():
+    """Every system library the wheel's xcb plugin links against (ldd) is in the table, so a
+    PySide6 upgrade that needs a new one fails here rather than on a user's first start."""
+    import shutil
+
+    import PySide6
+
+    from app.platform_check import XCB_LIBRARIES
+
+    ldd = shutil.which("ldd")
+    assert ldd is not None, "ldd (libc-bin) is needed to check the table"
+    qt = Path(PySide6.__file__).parent / "Qt"
+    needed: set[str] = set()
+    for binary in [
+        qt / "plugins/platforms/libqxcb.so",
+        *sorted((qt / "lib").glob("libQt6XcbQpa.so*")),
+    ]:
+        out = subprocess.run([ldd, str(binary)], capture_output=True, text=True, timeout=30).stdout
+        for line in out.splitlines():
+            name = line.strip().split(" ", 1)[0]
+            target = line.split("=>", 1)[1].strip() if "=>" in line else ""
+            if name.startswith("lib") and "PySide6" not in target and not name.startswith("libQt6"):
+                needed.add(name)
+    # The X11 / xcb / GL family is what a bare system lacks; libc and friends are everywhere.
+    known = {lib.soname for lib in XCB_LIBRARIES}
+    direct = {n for n in needed if n.startswith(("libxcb", "libxkb", "libX11", "libGL.", "libEGL"))}
+    assert direct, out  # ldd did list them: the check above is not vacuous
+    assert direct - known == set()

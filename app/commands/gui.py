@@ -85,6 +85,12 @@ def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def environ_uses_xcb_without_display() -> bool:
+    from app.platform_check import uses_xcb
+
+    return uses_xcb() and not os.environ.get("DISPLAY")
+
+
 def run_gui(args: argparse.Namespace) -> int:
     t_start = time.monotonic()
     quit_after = args.quit_after
@@ -110,6 +116,21 @@ def run_gui(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    if environ_uses_xcb_without_display():
+        print(
+            "motion-cockpit: QT_QPA_PLATFORM=xcb but DISPLAY is unset, so the cockpit window "
+            "cannot open. Set DISPLAY, or use `motion-cockpit bridge` headless.",
+            file=sys.stderr,
+        )
+        return 2
+    from app.platform_check import check_xcb
+
+    # Before Qt loads its xcb plugin: a missing system library is named with the install line
+    # instead of Qt's abort ("could not load the Qt platform plugin xcb").
+    missing = check_xcb()
+    if missing:
+        print(missing, file=sys.stderr)
+        return 3
 
     from PySide6.QtCore import QByteArray, QTimer
     from PySide6.QtWidgets import QApplication
