@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from PySide6.QtCore import QObject, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence
+from PySide6.QtGui import QAction, QCloseEvent, QIcon
 from PySide6.QtWidgets import (
     QGroupBox,
     QHBoxLayout,
@@ -47,7 +47,15 @@ from app.widgets.link_panel import LinkPanel
 from app.widgets.log_panel import LogPanel
 from app.widgets.pedal_view import PedalView
 from app.widgets.signal_plot import SignalPlot
-from app.widgets.state_banner import ESTOP_SHORTCUT, StateBanner
+from app.widgets.state_banner import (
+    ACK_SHORTCUT,
+    ARM_SHORTCUT,
+    DISARM_SHORTCUT,
+    DISENGAGE_SHORTCUT,
+    ENGAGE_SHORTCUT,
+    ESTOP_SHORTCUT,
+    StateBanner,
+)
 from app.widgets.stick_view import StickView
 from app.widgets.vehicle_panel import VehiclePanel
 
@@ -121,6 +129,7 @@ class MainWindow(QMainWindow):
         *,
         core_factory: Callable[[Any], Any] = _default_core_factory,
         settings_file: Path | None = None,
+        alarm_player: Any | None = None,
     ) -> None:
         super().__init__()
         self.settings = settings
@@ -151,12 +160,8 @@ class MainWindow(QMainWindow):
         self._events = CoreEvents(self)
         self._events.event.connect(self._on_core_event)
 
-        self.estop_action = QAction(f"E-STOP ({ESTOP_SHORTCUT})", self)
-        self.estop_action.setShortcut(QKeySequence(ESTOP_SHORTCUT))
-        # Application-wide: works from the calibration wizard and every dialog too.
-        self.estop_action.setShortcutContext(Qt.ShortcutContext.ApplicationShortcut)
-        self.estop_action.triggered.connect(self.estop)
-        self.addAction(self.estop_action)
+        self._build_shortcuts()
+        self._build_alarm(alarm_player)
 
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)
@@ -254,6 +259,95 @@ class MainWindow(QMainWindow):
         outer.addWidget(body, 1)
         self.setCentralWidget(root)
         self.statusBar().showMessage("starting…")
+
+    def _build_shortcuts(self) -> None:
+        """Keys (app.shortcuts.SHORTCUTS) and the menu bar. E-STOP and acknowledge are added to
+        every top-level window (the wizard, file dialogs): an application shortcut on this
+        window alone is blocked while a modal dialog is up."""
+        from app.shortcuts import (
+            HELP_SHORTCUT,
+            ActionOnEveryWindow,
+            KeyHold,
+            application_shortcut,
+            window_shortcut,
+        )
+
+        self.estop_action = application_shortcut(self, "E-STOP", ESTOP_SHORTCUT, self.estop)
+        self.ack_action = application_shortcut(
+            self, "Acknowledge alarm", ACK_SHORTCUT, self.acknowledge_alarm
+        )
+        self._every_window = ActionOnEveryWindow([self.estop_action, self.ack_action], self)
+        self.addAction(self.estop_action)
+        self.addAction(self.ack_action)
+        self.engage_action = window_shortcut(self, "Engage", ENGAGE_SHORTCUT, self.engage)
+        self.disengage_action = window_shortcut(
+            self, "Disengage", DISENGAGE_SHORTCUT, lambda: self._command("disengage")
+        )
+        self.disarm_action = window_shortcut(
+            self, "Disarm", DISARM_SHORTCUT, lambda: self._command("disarm")
+        )
+        # Arming by key is a hold, like the button: F7 down starts the fill, up cancels it.
+        self.arm_key = KeyHold(
+            self,
+            ARM_SHORTCUT,
+            self.banner.arm_button.begin_hold,
+            self.banner.arm_button.cancel_hold,
+        )
+        self.mute_action = QAction("Mute alarm sound", self)
+        self.mute_action.setCheckable(True)
+        self.mute_action.setChecked(self.settings.alarm_muted)
+        self.mute_action.toggled.connect(self.set_alarm_muted)
+        self.shortcuts_action = window_shortcut(
+            self, "Keyboard shortcuts…", HELP_SHORTCUT, self.show_shortcuts
+        )
+        cockpit = self.menuBar().addMenu("&Cockpit")
+        for action in (
+            self.engage_action,
+            self.disengage_action,
+            self.disarm_action,
+            self.estop_action,
+        ):
+            cockpit.addAction(action)
+        alarm = self.menuBar().addMenu("&Alarm")
+        alarm.addAction(self.ack_action)
+        alarm.addAction(self.mute_action)
+        self.menuBar().addMenu("&Help").addAction(self.shortcuts_action)
+
+    def show_shortcuts(self) -> None:
+        from app.shortcuts import SHORTCUTS
+        from app.widgets.shortcuts_dialog import ShortcutsDialog
+
+        dialog = ShortcutsDialog(SHORTCUTS, self)
+        dialog.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        dialog.show()
+        self.shortcuts_dialog = dialog
+
+    def _build_alarm(self, player: Any | None) -> None:
+        """The alarm follows the core's state (app.alarm.alarm_for); the tone repeats until
+        acknowledged (banner click or ACK_SHORTCUT); mutable from the Alarm menu."""
+        from app.alarm import AlarmController, SystemPlayer
+
+        self.alarm = AlarmController(
+            player if player is not None else SystemPlayer(),
+            muted=self.settings.alarm_muted,
+            parent=self,
+        )
+        self.alarm.changed.connect(self.banner.set_alarm)
+        self.alarm.notice.connect(lambda text: self.statusBar().showMessage(text, 15000))
+        self.banner.acknowledge_requested.connect(self.acknowledge_alarm)
+
+    def acknowledge_alarm(self) -> None:
+        self.alarm.acknowledge()
+
+    def set_alarm_muted(self, muted: bool) -> None:
+        self.settings.alarm_muted = muted
+        self.alarm.set_muted(muted)
+        self._save_settings()
+
+    def _refresh_alarm(self, snap: Any) -> None:
+        from app.alarm import alarm_for
+
+        self.alarm.update(alarm_for(snap))
 
     def _group(self, title: str, content: QWidget | QVBoxLayout) -> QGroupBox:
         box = QGroupBox(title)
@@ -621,6 +715,7 @@ class MainWindow(QMainWindow):
             self._engage_note = ""
         reason = self._engage_note or snap.safety_reason
         self.banner.set_state(state, reason, armed=snap.vehicle.armed)
+        self._refresh_alarm(snap)
         self.vehicle.set_vehicle(snap.vehicle)
         stats = snap.link
         if stats is not None:
@@ -729,6 +824,9 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ shutdown
     def closeEvent(self, event: QCloseEvent) -> None:
         self.timer.stop()
+        self.alarm.update("")  # silences a tone still repeating
+        self._every_window.remove()
+        self.arm_key.remove()
         self.settings.geometry = bytes(self.saveGeometry().toHex()).decode("ascii")
         self._save_settings()
         self.stop_core()

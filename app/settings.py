@@ -42,6 +42,7 @@ class GuiSettings:
     motion_out: str = ""  # empty = no motion platform; udp:HOST:PORT or serial:DEVICE,BAUD
     motion_config: str = ""  # empty = the shipped default rig; else a motion config JSON file
     geometry: str = ""  # QMainWindow.saveGeometry() as hex, opaque here
+    alarm_muted: bool = False  # the alarm tone off (the banner still flashes)
 
     def problems(self) -> list[str]:
         """Values that cannot work, as 'FIELD: what is wrong' lines (empty when all is fine)."""
@@ -114,6 +115,8 @@ def load_settings(path: Path | None = None) -> tuple[GuiSettings, list[str]]:
             value = float(value)
         if isinstance(default, list):
             ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
+        elif isinstance(default, bool):
+            ok = isinstance(value, bool)
         else:
             ok = isinstance(value, type(default)) and not isinstance(value, bool)
         if not ok:

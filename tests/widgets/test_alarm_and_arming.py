@@ -1,0 +1,276 @@
+"""Alarm (raised and cleared from the core's state, repeats until acknowledged, mutable),
+hold-to-arm (button and key) and E-STOP from every window."""
+
+from __future__ import annotations
+
+import time
+import wave
+from types import SimpleNamespace
+
+import pytest
+from PySide6.QtCore import QPoint, Qt
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QDialog, QFileDialog
+
+from app.alarm import AlarmController, SystemPlayer, alarm_for, write_tone
+from app.core.types import SafetyState, VehicleState
+from app.main_window import MainWindow, StartOptions
+from app.settings import GuiSettings, load_settings
+from app.widgets.hold_button import HoldButton
+from app.widgets.state_banner import ACK_SHORTCUT, StateBanner
+
+
+class FakePlayer:
+    def __init__(self, available: bool = True) -> None:
+        self._available = available
+        self.plays = 0
+        self.stops = 0
+
+    def available(self) -> bool:
+        return self._available
+
+    def play(self) -> None:
+        self.plays += 1
+
+    def stop(self) -> None:
+        self.stops += 1
+
+
+def snap(state="DISENGAGED", *, link_up=True, armed=False, heartbeat=1, control=None):
+    fields = {
+        "safety_state": SafetyState(state),
+        "vehicle": VehicleState(link_up=link_up, armed=armed, t_heartbeat_ns=heartbeat),
+    }
+    if control is not None:
+        fields["control"] = control
+    return SimpleNamespace(**fields)
+
+
+# ---------------------------------------------------------------- alarm_for (pure)
+def test_alarm_for_reads_the_state():
+    assert alarm_for(snap("DISENGAGED")) == ""
+    assert alarm_for(snap("ENGAGED")) == ""
+    assert alarm_for(snap("ESTOP")) == "ESTOP"
+    assert alarm_for(snap("FAILSAFE", link_up=False)) == "FAILSAFE"
+    assert alarm_for(snap("ENGAGED", link_up=False)) == "LINK LOST"
+    assert alarm_for(snap("DISENGAGED", link_up=False, armed=True)) == "LINK LOST"
+    # Link down but neither engaged nor armed, or never up (cold start): nothing to alarm.
+    assert alarm_for(snap("DISENGAGED", link_up=False)) == ""
+    assert alarm_for(snap("ENGAGED", link_up=False, heartbeat=0)) == ""
+    # The core's own verdict wins once the snapshot carries it.
+    assert alarm_for(snap("ENGAGED", control=SimpleNamespace(alarm="LINK LOST"))) == "LINK LOST"
+    assert alarm_for(snap("ESTOP", control=SimpleNamespace(alarm=""))) == ""
+
+
+# ---------------------------------------------------------------- controller
+def test_alarm_repeats_until_acknowledged(qtbot):
+    player = FakePlayer()
+    alarm = AlarmController(player, repeat_ms=100)
+    changes = []
+    alarm.changed.connect(lambda a, ack: changes.append((a, ack)))
+    alarm.update("ESTOP")
+    assert player.plays == 1 and alarm.repeating()
+    qtbot.waitUntil(lambda: player.plays >= 3, timeout=5000)  # it repeats by itself
+    alarm.update("ESTOP")  # the same state on the next tick changes nothing
+    alarm.acknowledge()
+    assert not alarm.repeating() and player.stops >= 1
+    plays = player.plays
+    qtbot.wait(400)  # four repeat periods: no tone after the acknowledge
+    assert player.plays == plays
+    alarm.update("")  # cleared from the state
+    alarm.update("LINK LOST")  # a new alarm sounds again
+    assert player.plays == plays + 1 and alarm.repeating()
+    assert changes[0] == ("ESTOP", False) and ("ESTOP", True) in changes
+    assert changes[-2:] == [("", False), ("LINK LOST", False)]
+
+
+def test_muted_alarm_flashes_without_sound(qtbot):
+    player = FakePlayer()
+    alarm = AlarmController(player, muted=True, repeat_ms=50)
+    banner = StateBanner()
+    qtbot.addWidget(banner)
+    alarm.changed.connect(banner.set_alarm)
+    alarm.update("FAILSAFE")
+    qtbot.wait(200)
+    assert player.plays == 0
+    assert banner.flashing() and banner.alarm_label.isVisibleTo(banner)
+    alarm.set_muted(False)
+    qtbot.waitUntil(lambda: player.plays >= 1, timeout=3000)
+
+
+def test_no_player_is_said_once_and_the_banner_still_flashes(qtbot):
+    alarm = AlarmController(FakePlayer(available=False), repeat_ms=50)
+    notices = []
+    alarm.notice.connect(notices.append)
+    banner = StateBanner()
+    qtbot.addWidget(banner)
+    alarm.changed.connect(banner.set_alarm)
+    alarm.update("ESTOP")
+    qtbot.wait(200)
+    alarm.update("")
+    alarm.update("FAILSAFE")
+    assert len(notices) == 1 and "no sound player" in notices[0]
+    assert banner.flashing()
+
+
+def test_system_player_runs_the_first_player_on_path(tmp_path, monkeypatch):
+    tone = write_tone(tmp_path / "alarm.wav")
+    with wave.open(str(tone)) as w:
+        assert w.getnchannels() == 1 and w.getnframes() > 0.5 * w.getframerate()
+    fake = tmp_path / "bin" / "paplay"
+    fake.parent.mkdir()
+    played = tmp_path / "played"
+    fake.write_text(f'#!/bin/sh\necho "$1" > {played}\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", str(fake.parent))
+    player = SystemPlayer(tone=tone)
+    assert player.available() and player.description() == "paplay"
+    player.play()  # never waits for the player
+    deadline = time.monotonic() + 10
+    while not played.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert played.read_text().strip() == str(tone)
+    assert not SystemPlayer(players=("no-such-player-here",)).available()
+
+
+# ---------------------------------------------------------------- in the window
+def activate(qtbot, window) -> None:
+    """Keys reach shortcuts only in the active window (offscreen Qt activates nothing itself)."""
+    window.activateWindow()
+    qtbot.waitUntil(window.isActiveWindow, timeout=3000)
+
+
+@pytest.fixture
+def cockpit(qtbot, tmp_path):
+    made = []
+
+    def make(**kwargs) -> MainWindow:
+        w = MainWindow(
+            GuiSettings(),
+            StartOptions(sources=()),
+            settings_file=tmp_path / "settings.json",
+            **kwargs,
+        )
+        qtbot.addWidget(w)
+        w.resize(1280, 800)
+        w.show()
+        assert w.start_core(), w.startup_label.text()
+        made.append(w)
+        return w
+
+    yield make
+    for w in made:
+        w.stop_core()
+
+
+def test_estop_raises_the_alarm_click_acknowledges_reset_clears(cockpit, qtbot):
+    player = FakePlayer()
+    w = cockpit(alarm_player=player)
+    w.estop()
+    qtbot.waitUntil(lambda: w.banner.alarm() == "ESTOP", timeout=3000)
+    assert w.banner.flashing() and player.plays == 1
+    assert ACK_SHORTCUT in w.banner.alarm_label.text()
+    QTest.mouseClick(w.banner.state_label, Qt.MouseButton.LeftButton)
+    assert not w.banner.flashing() and not w.alarm.repeating()
+    assert w.banner.state() == "ESTOP"  # acknowledged, still latched
+    w.banner.reset_button.click()
+    qtbot.waitUntil(lambda: w.banner.alarm() == "", timeout=3000)
+    assert not w.banner.flashing()
+
+
+def test_ack_key_and_mute_setting(cockpit, qtbot, tmp_path):
+    player = FakePlayer()
+    w = cockpit(alarm_player=player)
+    activate(qtbot, w)
+    w.mute_action.setChecked(True)
+    settings, problems = load_settings(tmp_path / "settings.json")
+    assert settings.alarm_muted and not problems  # remembered
+    w.estop()
+    qtbot.waitUntil(lambda: w.banner.flashing(), timeout=3000)
+    assert player.plays == 0  # muted: flashes only
+    QTest.keyClick(w, Qt.Key.Key_F9)
+    assert not w.banner.flashing()
+
+
+# ---------------------------------------------------------------- hold to arm
+def test_hold_button_short_click_does_nothing_a_hold_fires(qtbot):
+    button = HoldButton("Hold to arm", hold_ms=1000)
+    qtbot.addWidget(button)
+    button.resize(160, 40)
+    button.show()
+    fired = []
+    button.held.connect(lambda: fired.append(time.monotonic()))
+    QTest.mouseClick(button, Qt.MouseButton.LeftButton)
+    qtbot.wait(1300)  # longer than the hold: a click must not complete it later
+    assert fired == [] and button.progress() == 0.0
+    # Press and keep it down: fires after about a second, with the fill growing meanwhile.
+    start = time.monotonic()
+    QTest.mousePress(button, Qt.MouseButton.LeftButton, pos=QPoint(20, 20))
+    qtbot.waitUntil(lambda: 0.2 < button.progress() < 1.0, timeout=3000)
+    qtbot.waitUntil(lambda: bool(fired), timeout=5000)
+    QTest.mouseRelease(button, Qt.MouseButton.LeftButton, pos=QPoint(20, 20))
+    assert fired[0] - start >= 0.95
+    assert len(fired) == 1
+
+
+def test_arm_needs_a_hold_by_button_and_by_key(cockpit, qtbot):
+    w = cockpit(alarm_player=FakePlayer())
+    arms = []
+    w.core.arm = lambda: arms.append(time.monotonic())
+    w.banner.set_state("DISENGAGED", "", armed=False)
+    activate(qtbot, w)
+    QTest.mouseClick(w.banner.arm_button, Qt.MouseButton.LeftButton)
+    QTest.keyClick(w, Qt.Key.Key_F7)  # a tap of the key is no hold either
+    qtbot.wait(1300)
+    assert arms == []
+    start = time.monotonic()
+    QTest.keyPress(w, Qt.Key.Key_F7)
+    qtbot.waitUntil(lambda: bool(arms), timeout=5000)
+    QTest.keyRelease(w, Qt.Key.Key_F7)
+    assert arms[0] - start >= 0.95
+
+
+def test_engage_disengage_disarm_shortcuts(cockpit, qtbot):
+    w = cockpit(alarm_player=FakePlayer())
+    calls = []
+    w.core.engage = lambda: calls.append("engage")
+    w.core.disengage = lambda: calls.append("disengage")
+    w.core.disarm = lambda: calls.append("disarm")
+    activate(qtbot, w)
+    for key in (Qt.Key.Key_F5, Qt.Key.Key_F6, Qt.Key.Key_F8):
+        QTest.keyClick(w, key)
+    assert calls == ["engage", "disengage", "disarm"]
+    w.show_shortcuts()
+    assert {"F12", "F5", "F6", "F7", "F8", "F9"} <= set(w.shortcuts_dialog.keys())
+
+
+# ---------------------------------------------------------------- E-STOP from every window
+def test_f12_from_a_modal_dialog_and_the_wizard(cockpit, qtbot):
+    w = cockpit(alarm_player=FakePlayer())
+    stops = []
+    w.core.estop = lambda source: stops.append(source)
+    dialog = QDialog(w)
+    dialog.setModal(True)  # shadows the main window: its own shortcuts are blocked
+    dialog.show()
+    activate(qtbot, dialog)
+    QTest.keyClick(dialog, Qt.Key.Key_F12)
+    assert stops == ["gui"]
+    dialog.close()
+    files = QFileDialog(w)
+    files.setOption(QFileDialog.Option.DontUseNativeDialog)
+    files.setModal(True)
+    files.show()
+    activate(qtbot, files)
+    QTest.keyClick(files, Qt.Key.Key_F12)
+    assert len(stops) == 2
+    files.close()
+    w.fly_demo()
+    qtbot.waitUntil(lambda: len(w.core.snapshot().devices) >= 1, timeout=5000)
+    w.core.estop = lambda source: stops.append(source)
+    w.open_calibration(w.core.snapshot().devices[0].device_id)
+    wizard = w.wizard
+    wizard.setModal(True)
+    activate(qtbot, wizard)
+    QTest.keyClick(wizard, Qt.Key.Key_F12)
+    assert len(stops) == 3
+    wizard.close()
