@@ -25,11 +25,13 @@ from typing import Any
 from PySide6.QtCore import QObject, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QCloseEvent, QIcon
 from PySide6.QtWidgets import (
+    QFrame,
     QGroupBox,
     QHBoxLayout,
     QLabel,
     QMainWindow,
     QPushButton,
+    QScrollArea,
     QSplitter,
     QStackedWidget,
     QTabWidget,
@@ -46,6 +48,7 @@ from app.widgets.devices_panel import DeviceRow, DevicesPanel
 from app.widgets.link_panel import LinkPanel
 from app.widgets.log_panel import LogPanel
 from app.widgets.pedal_view import PedalView
+from app.widgets.responsive_body import ResponsiveBody
 from app.widgets.signal_plot import SignalPlot
 from app.widgets.state_banner import (
     ACK_SHORTCUT,
@@ -76,6 +79,7 @@ BAR_LABELS = {
 TOE_BRAKES = ("toe_brake_left", "toe_brake_right")
 STATUS_MESSAGE_MS = 8000
 NO_MOTION_TEXT = "No motion platform configured — set one in Connections."
+MINIMUM_SIZE = (1024, 600)  # a 7" cockpit panel
 ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
 
 
@@ -91,6 +95,16 @@ class StartOptions:
     motion_config: str | None = None  # overrides the remembered motion config for this run only
     # No device found and the built-in vehicle in use: fly the demo pilot instead (bare start).
     demo_fallback: bool = False
+
+
+def _scrolled(page: QWidget) -> QScrollArea:
+    """A tab page in a scroll area: a tall panel scrolls on a 600-pixel screen instead of
+    squeezing its fields on top of each other."""
+    area = QScrollArea()
+    area.setWidget(page)
+    area.setWidgetResizable(True)
+    area.setFrameShape(QFrame.Shape.NoFrame)
+    return area
 
 
 class CoreEvents(QObject):
@@ -226,38 +240,35 @@ class MainWindow(QMainWindow):
         self.tuning.config_changed.connect(self._tuning_changed)
         self.tuning.profile_saved.connect(self._tuning_save)
         self.tabs = QTabWidget()
-        self.tabs.addTab(self.tuning, "Tuning")
-        self.tabs.addTab(self.connections, "Connections")
-        self.tabs.addTab(self.log_panel, "Session log")
+        self._tab_chosen = False  # --tab or a click: the compact layout keeps that tab
+        self.tabs.tabBarClicked.connect(lambda _index: setattr(self, "_tab_chosen", True))
+        self.tabs.setObjectName("mainTabs")
+        self.tabs.setUsesScrollButtons(False)  # a tab that does not fit is a layout bug
+        self.tabs.addTab(_scrolled(self.tuning), "Tuning")
+        self.tabs.addTab(_scrolled(self.connections), "Connections")
+        self.tabs.addTab(_scrolled(self.log_panel), "Session log")
         self.motion_panel = self._make_motion_panel()
         if self.motion_panel is not None:
-            self.tabs.addTab(self._motion_tab(self.motion_panel), "Motion")
+            self.tabs.addTab(_scrolled(self._motion_tab(self.motion_panel)), "Motion")
 
-        left = QVBoxLayout()
-        left.addWidget(self._group("Devices", self.devices), 2)
-        left.addWidget(self._group("Controls", controls), 5)
-        centre = QVBoxLayout()
-        centre.addWidget(self._group("Input vs output", self.plot), 3)
-        centre.addWidget(self.tabs, 2)
-        right = QVBoxLayout()
-        right.addWidget(self._group("Vehicle", self.vehicle), 4)
-        right.addWidget(self._group("Link", self.link), 1)
-
-        body = QSplitter(Qt.Orientation.Horizontal)
-        for layout, stretch in ((left, 4), (centre, 4), (right, 3)):
-            holder = QWidget()
-            layout.setContentsMargins(0, 0, 0, 0)
-            holder.setLayout(layout)
-            body.addWidget(holder)
-            body.setStretchFactor(body.count() - 1, stretch)
-        body.setSizes([400, 400, 300])  # initial split in the same 4 : 4 : 3 proportion
+        self.devices_group = self._group("Devices", self.devices)
+        self.controls_group = self._group("Controls", controls)
+        self.plot_group = self._group("Input vs output", self.plot)
+        self.vehicle_group = self._group("Vehicle", self.vehicle)
+        self.link_group = self._group("Link", self.link)
+        self.side_tabs = QTabWidget()  # the compact layout's left column
+        self.side_tabs.setObjectName("sideTabs")
+        self.side_tabs.setUsesScrollButtons(False)
+        self.body = ResponsiveBody(self._wide_page(), self._compact_page(), self._arrange)
         root = QWidget()
         outer = QVBoxLayout(root)
-        outer.setContentsMargins(8, 8, 8, 4)
+        outer.setContentsMargins(8, 4, 8, 4)
+        outer.setSpacing(4)
         outer.addWidget(self.banner)
         outer.addWidget(self.startup_label)
-        outer.addWidget(body, 1)
+        outer.addWidget(self.body, 1)
         self.setCentralWidget(root)
+        self.setMinimumSize(*MINIMUM_SIZE)
         self.statusBar().showMessage("starting…")
 
     def _build_shortcuts(self) -> None:
@@ -349,8 +360,90 @@ class MainWindow(QMainWindow):
 
         self.alarm.update(alarm_for(snap))
 
+    # ------------------------------------------------------------------ layout: wide / compact
+    def _wide_page(self) -> QWidget:
+        """Three columns: devices + controls | plot + tabs | vehicle + link."""
+        self._columns: list[QVBoxLayout] = []
+        self._wide_split = QSplitter(Qt.Orientation.Horizontal)
+        for stretch in (4, 4, 3):
+            holder = QWidget()
+            column = QVBoxLayout(holder)
+            column.setContentsMargins(0, 0, 0, 0)
+            self._columns.append(column)
+            self._wide_split.addWidget(holder)
+            self._wide_split.setStretchFactor(self._wide_split.count() - 1, stretch)
+        self._wide_split.setSizes([400, 400, 300])  # initial split in the 4 : 4 : 3 proportion
+        return self._wide_split
+
+    def _compact_page(self) -> QWidget:
+        """Two columns of tabs: Controls / Devices / Link | Vehicle / Plot / Tuning / …"""
+        self._compact_split = QSplitter(Qt.Orientation.Horizontal)
+        self._compact_split.addWidget(self.side_tabs)
+        self._compact_split.setStretchFactor(0, 4)
+        return self._compact_split
+
+    def _arrange(self, compact: bool) -> None:
+        """Move the instrument groups into the compact tabs or the wide columns (called by
+        ResponsiveBody when the window crosses the wide layout's minimum size)."""
+        groups = (
+            self.devices_group,
+            self.controls_group,
+            self.plot_group,
+            self.vehicle_group,
+            self.link_group,
+        )
+        current = self.tabs.currentWidget()
+        for group in groups:
+            for tabs in (self.side_tabs, self.tabs):
+                index = tabs.indexOf(group)
+                if index >= 0:
+                    tabs.removeTab(index)
+            for column in self._columns:
+                column.removeWidget(group)
+            group.setProperty("tabbed", compact)
+            group.setTitle("" if compact else group.property("title_text"))
+            group.style().unpolish(group)
+            group.style().polish(group)
+        self._columns[1].removeWidget(self.tabs)
+        self.vehicle.set_compact(compact)
+        if compact:
+            self.side_tabs.addTab(self.controls_group, "Controls")
+            self.side_tabs.addTab(self.devices_group, "Devices")
+            self.side_tabs.addTab(self.link_group, "Link")
+            self.tabs.insertTab(0, self.vehicle_group, "Vehicle")
+            self.tabs.insertTab(1, self.plot_group, "Plot")
+            self._compact_split.addWidget(self.tabs)
+            self._compact_split.setStretchFactor(1, 6)
+            if not self._tab_chosen:
+                current = self.vehicle_group  # the horizon first, not the tuning form
+        else:
+            left, centre, right = self._columns
+            left.addWidget(self.devices_group, 2)
+            left.addWidget(self.controls_group, 5)
+            centre.addWidget(self.plot_group, 3)
+            centre.addWidget(self.tabs, 2)
+            right.addWidget(self.vehicle_group, 4)
+            right.addWidget(self.link_group, 1)
+            for group in groups:
+                group.show()
+        if current is not None and self.tabs.indexOf(current) >= 0:
+            self.tabs.setCurrentWidget(current)
+
+    def is_compact(self) -> bool:
+        """True when the window shows the compact (tabbed) arrangement."""
+        return self.body.is_compact()
+
+    def _show_tab(self, widget: QWidget) -> None:
+        """Show the tab whose page is `widget` or holds it (pages sit in scroll areas)."""
+        for index in range(self.tabs.count()):
+            page = self.tabs.widget(index)
+            if page is widget or page.isAncestorOf(widget):
+                self.tabs.setCurrentIndex(index)
+                return
+
     def _group(self, title: str, content: QWidget | QVBoxLayout) -> QGroupBox:
         box = QGroupBox(title)
+        box.setProperty("title_text", title)  # the compact layout hides it (the tab says it)
         if isinstance(content, QWidget):
             layout = QVBoxLayout(box)
             layout.setContentsMargins(6, 6, 6, 6)
@@ -381,7 +474,7 @@ class MainWindow(QMainWindow):
         self.motion_message.setWordWrap(True)
         self.motion_message.setAlignment(Qt.AlignmentFlag.AlignCenter)
         go = QPushButton("Open Connections")
-        go.clicked.connect(lambda: self.tabs.setCurrentWidget(self.connections))
+        go.clicked.connect(lambda: self._show_tab(self.connections))
         message_page = QWidget()
         column = QVBoxLayout(message_page)
         column.addStretch(1)
@@ -402,6 +495,7 @@ class MainWindow(QMainWindow):
         for index in range(self.tabs.count()):
             if self.tabs.tabText(index).lower() == name.strip().lower():
                 self.tabs.setCurrentIndex(index)
+                self._tab_chosen = True
                 return True
         return False
 

@@ -179,3 +179,43 @@ def test_xcb_table_covers_what_the_installed_wheel_links():
     direct = {n for n in needed if n.startswith(("libxcb", "libxkb", "libX11", "libGL.", "libEGL"))}
     assert direct, out  # ldd did list them: the check above is not vacuous
     assert direct - known == set()
+
+
+def test_size_option_parses_and_refuses_too_small(capsys):
+    import pytest
+
+    assert build_parser().parse_args(["--size", "1024x600"]).size == (1024, 600)
+    assert build_parser().parse_args(["--size", "3840X2160"]).size == (3840, 2160)
+    for bad in ("800x480", "wide", "1024"):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["--size", bad])
+        assert "at least 1024x600" in capsys.readouterr().err
+
+
+def test_hidpi_screenshot_is_rendered_at_device_pixels(tmp_path):
+    """QT_SCALE_FACTOR=2: a 1024x600 window gives a 2048x1200 picture drawn at that
+    resolution (text and horizon edges vary inside 2x2 pixel blocks), not a blown-up one."""
+    import numpy as np
+
+    shot = tmp_path / "hidpi.png"
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", QT_SCALE_FACTOR="2")
+    command = [sys.executable, "-m", "app", "--demo", "--size", "1024x600", "--quit-after", "2"]
+    proc = subprocess.run(
+        [*command, "--settings", str(tmp_path / "s.json"), "--screenshot", str(shot)],
+        cwd=TREE,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    image = QImage(str(shot)).convertToFormat(QImage.Format.Format_Grayscale8)
+    assert (image.width(), image.height()) == (2048, 1200)
+    rows = np.frombuffer(image.constBits(), dtype=np.uint8).reshape(1200, image.bytesPerLine())
+    pixels = rows[:, :2048].astype(int)
+    # Not a nearest-neighbour blow-up: detail inside 2x2 blocks (measured 0.06; a blow-up: 0).
+    blocks = pixels.reshape(600, 2, 1024, 2)
+    assert (blocks != blocks[:, :1, :, :1]).any(axis=(1, 3)).mean() > 0.01
+    # Not a smooth (blurred) one: hard edges from one pixel to the next (measured 0.006 of the
+    # neighbour pairs jump by > 120 grey levels; a bilinear 2x upscale of the 1x picture: 0).
+    assert (np.abs(np.diff(pixels, axis=1)) > 120).mean() > 0.003

@@ -183,7 +183,7 @@ def test_tuning_reaches_pipeline_at_once_and_saves(window, qtbot):
 
     w = window(StartOptions(sources=("demo",)))
     qtbot.waitUntil(lambda: w.tuning.device.count() == 3, timeout=3000)
-    w.tabs.setCurrentWidget(w.tuning)
+    assert w.select_tab("Tuning")
     device_id, code = w.tuning.device_id(), w.tuning.axis_code()
     w.tuning.dead_zone.setValue(0.2)
     assert w.core.pipeline.profile(device_id).axis(code).dead_zone == pytest.approx(0.2)

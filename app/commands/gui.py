@@ -17,6 +17,26 @@ from pathlib import Path
 DEFAULT_SIZE = (1600, 1000)
 
 
+MINIMUM_SIZE = (1024, 600)  # app.main_window.MINIMUM_SIZE, without importing Qt here
+
+
+def _window_size(text: str) -> tuple[int, int]:
+    """'1024x600' -> (1024, 600); argparse turns the ValueError into a usage message."""
+    width, sep, height = text.lower().partition("x")
+    try:
+        size = (int(width), int(height)) if sep else None
+    except ValueError:
+        size = None
+    if size is None or not (
+        MINIMUM_SIZE[0] <= size[0] <= 16384 and MINIMUM_SIZE[1] <= size[1] <= 16384
+    ):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give WIDTHxHEIGHT in pixels, at least "
+            f"{MINIMUM_SIZE[0]}x{MINIMUM_SIZE[1]} (e.g. 1920x1080)"
+        )
+    return size
+
+
 def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("GUI (no subcommand)")
     group.add_argument(
@@ -70,6 +90,14 @@ def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         metavar="SECONDS",
         help="close the window after SECONDS (with --screenshot: take it then; default 5)",
+    )
+    group.add_argument(
+        "--size",
+        type=_window_size,
+        metavar="WxH",
+        help="open the window at this size in pixels, e.g. 1024x600 (default: the remembered "
+        f"size; with --screenshot {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}); the smallest is "
+        f"{MINIMUM_SIZE[0]}x{MINIMUM_SIZE[1]}",
     )
     group.add_argument(
         "--tab",
@@ -170,7 +198,9 @@ def run_gui(args: argparse.Namespace) -> int:
         print(f"motion-cockpit: --tab {args.tab!r}: no such tab; choose {names}", file=sys.stderr)
         window.close()
         return 2
-    if settings.geometry and args.screenshot is None:
+    if args.size is not None:
+        window.resize(*args.size)
+    elif settings.geometry and args.screenshot is None:
         window.restoreGeometry(QByteArray.fromHex(settings.geometry.encode("ascii")))
     else:
         window.resize(*DEFAULT_SIZE)

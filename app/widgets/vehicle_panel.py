@@ -9,7 +9,14 @@ from __future__ import annotations
 import math
 
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QGridLayout, QLabel, QListWidget, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (
+    QBoxLayout,
+    QGridLayout,
+    QLabel,
+    QListWidget,
+    QVBoxLayout,
+    QWidget,
+)
 
 from app.core.types import VehicleState
 from app.widgets.attitude_indicator import AttitudeIndicator
@@ -46,11 +53,26 @@ class VehiclePanel(QWidget):
         self.statustext.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         self.statustext.setMaximumHeight(110)
         self._last_statustext: tuple = ()
+        self._grid = grid
+        # Wide: horizon over the numbers. Compact (a short screen): horizon beside them.
+        self._top = QBoxLayout(QBoxLayout.Direction.TopToBottom)
+        self._top.setContentsMargins(0, 0, 0, 0)
+        self._top.addWidget(self.horizon, 3)
+        self._top.addLayout(grid)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
-        layout.addWidget(self.horizon, 3)
-        layout.addLayout(grid)
+        layout.addLayout(self._top, 3)
         layout.addWidget(self.statustext, 1)
+
+    def set_compact(self, compact: bool) -> None:
+        """Horizon beside the numbers (compact) or above them (wide)."""
+        direction = (
+            QBoxLayout.Direction.LeftToRight if compact else QBoxLayout.Direction.TopToBottom
+        )
+        if self._top.direction() != direction:
+            self._top.setDirection(direction)
+            self._top.setStretch(0, 3)
+            self._top.setStretch(1, 2 if compact else 0)
 
     def text_of(self, name: str) -> str:
         return self.values[name].text()

@@ -1,0 +1,79 @@
+"""The window body that picks its arrangement from the room it has: the wide one (instruments in
+columns) when the wide layout's minimum fits, else the compact one (instruments in tabs) for
+1024×600 and 1280×800 panels.
+
+Both arrangements share the same instrument widgets; `arrange(compact)` (the main window's)
+moves them between the two pages. The minimum sizes of both are measured once, with their
+contents in place, so the window can always shrink to the compact minimum and switch on the way
+(a plain stacked widget would keep the wide minimum and never let the window get small).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from PySide6.QtCore import QSize, Signal
+from PySide6.QtGui import QResizeEvent
+from PySide6.QtWidgets import QWidget
+
+MARGIN_PX = 16  # switch to wide only with this much room to spare beyond its minimum
+
+
+class ResponsiveBody(QWidget):
+    compact_changed = Signal(bool)
+
+    def __init__(
+        self,
+        wide: QWidget,
+        compact: QWidget,
+        arrange: Callable[[bool], None],
+        parent: QWidget | None = None,
+    ) -> None:
+        super().__init__(parent)
+        self._pages = {False: wide, True: compact}
+        for page in self._pages.values():
+            page.setParent(self)
+        self._arrange = arrange
+        self._compact: bool | None = None
+        self._minimum: dict[bool, QSize] = {}
+        self.measure()
+
+    def measure(self) -> None:
+        """Record each arrangement's minimum size (with its contents in it), then go wide."""
+        for compact in (True, False):
+            self._arrange(compact)
+            self._pages[compact].adjustSize()
+            self._minimum[compact] = self._pages[compact].minimumSizeHint()
+        self._compact = None
+        self._set_compact(False)
+
+    def is_compact(self) -> bool:
+        return bool(self._compact)
+
+    def wide_minimum(self) -> QSize:
+        return self._minimum[False]
+
+    def minimumSizeHint(self) -> QSize:
+        return self._minimum[True]
+
+    def sizeHint(self) -> QSize:
+        return self._minimum[False].grownBy(QWidget().contentsMargins()) + QSize(64, 64)
+
+    def _fits_wide(self, size: QSize) -> bool:
+        need = self._minimum[False]
+        return size.width() >= need.width() + MARGIN_PX and size.height() >= need.height()
+
+    def _set_compact(self, compact: bool) -> None:
+        if compact == self._compact:
+            return
+        self._compact = compact
+        self._arrange(compact)
+        self._pages[compact].show()
+        self._pages[not compact].hide()
+        self._pages[compact].setGeometry(self.rect())
+        self.compact_changed.emit(compact)
+
+    def resizeEvent(self, event: QResizeEvent) -> None:
+        self._set_compact(not self._fits_wide(event.size()))
+        self._pages[bool(self._compact)].setGeometry(self.rect())
+        super().resizeEvent(event)

@@ -1,0 +1,159 @@
+"""Finds clipped text and overlapping widgets in a rendered window (for tests/widgets/
+test_window_sizes.py): every visible button, label, check box and tab must show its whole
+text, sibling widgets in a layout must not overlap, and a widget must lie inside its parent."""
+
+from __future__ import annotations
+
+from PySide6.QtCore import QRect
+from PySide6.QtWidgets import (
+    QAbstractScrollArea,
+    QCheckBox,
+    QLabel,
+    QPushButton,
+    QStyle,
+    QStyleOptionButton,
+    QTabBar,
+    QWidget,
+)
+
+SLACK_PX = 1  # rounding between font metrics and layout
+
+
+def _text_width(widget: QWidget, text: str) -> int:
+    metrics = widget.fontMetrics()
+    lines = text.replace("&&", "\0").replace("&", "").replace("\0", "&").split("\n")
+    return max(metrics.horizontalAdvance(line) for line in lines)
+
+
+def _lines(text: str) -> int:
+    return text.count("\n") + 1
+
+
+def _name(widget: QWidget) -> str:
+    text = getattr(widget, "text", lambda: "")()
+    path = []
+    w: QWidget | None = widget
+    while w is not None and len(path) < 4:
+        path.append(w.objectName() or type(w).__name__)
+        w = w.parentWidget()
+    return f"{'/'.join(reversed(path))} {text!r}"
+
+
+def _inside_scrolled_content(widget: QWidget) -> bool:
+    """Inside a scroll area's viewport (table cells, scrolled pages) clipping is by design."""
+    w = widget.parentWidget()
+    while w is not None:
+        if isinstance(w, QAbstractScrollArea):
+            return True
+        w = w.parentWidget()
+    return False
+
+
+def text_problems(root: QWidget) -> list[str]:
+    problems: list[str] = []
+    for widget in root.findChildren(QWidget):
+        if not widget.isVisible() or _inside_scrolled_content(widget):
+            continue
+        if isinstance(widget, QPushButton) and widget.text():
+            option = QStyleOptionButton()
+            widget.initStyleOption(option)
+            room = widget.style().subElementRect(
+                QStyle.SubElement.SE_PushButtonContents, option, widget
+            )
+            need = _text_width(widget, widget.text())
+            if need > room.width() + SLACK_PX:
+                problems.append(
+                    f"button text cut: {_name(widget)} needs {need} px, has {room.width()}"
+                )
+        elif isinstance(widget, QCheckBox) and widget.text():
+            need = _text_width(widget, widget.text())
+            room = widget.contentsRect().width() - widget.style().pixelMetric(
+                QStyle.PixelMetric.PM_IndicatorWidth, None, widget
+            )
+            if need > room + SLACK_PX:
+                problems.append(f"check box text cut: {_name(widget)} needs {need} px, has {room}")
+        elif isinstance(widget, QLabel) and widget.text():
+            problems.extend(_label_problems(widget))
+        elif isinstance(widget, QTabBar):
+            problems.extend(_tab_problems(widget))
+    return problems
+
+
+def _label_problems(label: QLabel) -> list[str]:
+    text = label.text()
+    if "<" in text and ">" in text:  # rich text: laid out by QTextDocument, wraps itself
+        return []
+    room = label.contentsRect()
+    margin = 2 * label.margin() + max(0, label.indent())
+    metrics = label.fontMetrics()
+    if label.wordWrap():
+        need_h = label.heightForWidth(label.width())
+        if need_h > label.height() + SLACK_PX:
+            return [
+                f"wrapped label cut: {_name(label)} needs {need_h} px high, has {label.height()}"
+            ]
+        return []
+    need = _text_width(label, text) + margin
+    out = []
+    if need > room.width() + SLACK_PX:
+        out.append(f"label text cut: {_name(label)} needs {need} px, has {room.width()}")
+    need_h = metrics.height() * _lines(text)
+    if need_h > room.height() + SLACK_PX:
+        out.append(f"label too low: {_name(label)} needs {need_h} px high, has {room.height()}")
+    return out
+
+
+def _tab_problems(bar: QTabBar) -> list[str]:
+    out = []
+    for index in range(bar.count()):
+        rect = bar.tabRect(index)
+        if rect.right() > bar.width() or rect.left() < 0:
+            out.append(f"tab off the bar (scrolls): {bar.tabText(index)!r}")
+            continue
+        need = _text_width(bar, bar.tabText(index))
+        if need > rect.width() + SLACK_PX:
+            out.append(f"tab text cut: {bar.tabText(index)!r} needs {need} px, has {rect.width()}")
+    return out
+
+
+def overlap_problems(root: QWidget) -> list[str]:
+    """Visible widgets placed by the same layout that overlap, or that stick out of their
+    parent (a layout squeezed below its minimum)."""
+    problems: list[str] = []
+    for parent in [root, *root.findChildren(QWidget)]:
+        if not parent.isVisible() or _inside_scrolled_content(parent):
+            continue
+        layout = parent.layout()
+        if layout is None:
+            continue
+        managed = [
+            child for child in _layout_widgets(layout) if child.isVisible() and not child.isWindow()
+        ]
+        area = parent.rect()
+        for i, a in enumerate(managed):
+            ga = a.geometry()
+            if not area.contains(ga):
+                problems.append(
+                    f"sticks out of its parent: {_name(a)} {_rect(ga)} in {_rect(area)}"
+                )
+            for b in managed[i + 1 :]:
+                overlap = ga.intersected(b.geometry())
+                if overlap.width() > 0 and overlap.height() > 0:
+                    problems.append(f"overlap: {_name(a)} and {_name(b)} by {_rect(overlap)}")
+    return problems
+
+
+def _layout_widgets(layout) -> list[QWidget]:
+    """The widgets a layout places, through its nested layouts."""
+    found = []
+    for index in range(layout.count()):
+        item = layout.itemAt(index)
+        if item.widget() is not None:
+            found.append(item.widget())
+        elif item.layout() is not None:
+            found.extend(_layout_widgets(item.layout()))
+    return found
+
+
+def _rect(r: QRect) -> str:
+    return f"{r.width()}x{r.height()}+{r.x()}+{r.y()}"
