@@ -418,10 +418,12 @@ class MainWindow(QMainWindow):
                 current = self.vehicle_group  # the horizon first, not the tuning form
         else:
             left, centre, right = self._columns
-            left.addWidget(self.devices_group, 2)
-            left.addWidget(self.controls_group, 5)
-            centre.addWidget(self.plot_group, 3)
-            centre.addWidget(self.tabs, 2)
+            # A third for the device list (a stick, a throttle and pedals show at 1440x900),
+            # the tabs get the larger share so the tuning form rarely scrolls.
+            left.addWidget(self.devices_group, 1)
+            left.addWidget(self.controls_group, 2)
+            centre.addWidget(self.plot_group, 2)
+            centre.addWidget(self.tabs, 3)
             right.addWidget(self.vehicle_group, 4)
             right.addWidget(self.link_group, 1)
             for group in groups:

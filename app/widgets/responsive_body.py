@@ -17,6 +17,9 @@ from PySide6.QtGui import QResizeEvent
 from PySide6.QtWidgets import QWidget
 
 MARGIN_PX = 16  # switch to wide only with this much room to spare beyond its minimum
+# Below this the three columns fit but are cramped (a 350-pixel plot, a scrolled tuning form):
+# 1440x900 and up get columns, 1366x768 and 1280x800 the tabs.
+WIDE_FROM = QSize(1380, 700)
 
 
 class ResponsiveBody(QWidget):
@@ -60,7 +63,11 @@ class ResponsiveBody(QWidget):
         return self._minimum[False].grownBy(QWidget().contentsMargins()) + QSize(64, 64)
 
     def _fits_wide(self, size: QSize) -> bool:
-        need = self._minimum[False]
+        if self._compact is False:
+            # Wide now: its contents are in place, so measure again (rows and texts added
+            # since the start can raise the minimum).
+            self._minimum[False] = self._pages[False].minimumSizeHint()
+        need = self._minimum[False].expandedTo(WIDE_FROM)
         return size.width() >= need.width() + MARGIN_PX and size.height() >= need.height()
 
     def _set_compact(self, compact: bool) -> None:

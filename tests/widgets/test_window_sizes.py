@@ -11,7 +11,15 @@ from app.settings import GuiSettings
 from app.widgets.theme import apply_theme
 from tests.widgets.layout_check import overlap_problems, text_problems
 
-SIZES = ((1024, 600), (1280, 800), (1600, 1000), (1920, 1080))
+SIZES = (
+    (1024, 600),
+    (1280, 800),
+    (1366, 768),
+    (1440, 900),
+    (1600, 1000),
+    (1920, 1080),
+    (3840, 2160),
+)
 
 
 class SilentPlayer:
