@@ -344,8 +344,30 @@ class MainWindow(QMainWindow):
             parent=self,
         )
         self.alarm.changed.connect(self.banner.set_alarm)
-        self.alarm.notice.connect(lambda text: self.statusBar().showMessage(text, 15000))
+        self.alarm.notice.connect(self._alarm_notice)
         self.banner.acknowledge_requested.connect(self.acknowledge_alarm)
+        # Stays in the status bar's corner (a transition message would overwrite a plain one).
+        self.alarm_status = QLabel()
+        self.alarm_status.setObjectName("alarmStatus")
+        self.statusBar().addPermanentWidget(self.alarm_status)
+        self._no_alarm_sound = ""
+        self._show_alarm_status()
+
+    def _alarm_notice(self, text: str) -> None:
+        self._no_alarm_sound = text
+        self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
+        self._show_alarm_status()
+
+    def _show_alarm_status(self) -> None:
+        if self.settings.alarm_muted:
+            text, tip = "alarm sound muted", "Alarm → Mute alarm sound turns it back on"
+        elif self._no_alarm_sound:
+            text, tip = "no alarm sound", self._no_alarm_sound
+        else:
+            text, tip = "", ""
+        self.alarm_status.setText(text)
+        self.alarm_status.setToolTip(tip)
+        self.alarm_status.setVisible(bool(text))
 
     def acknowledge_alarm(self) -> None:
         self.alarm.acknowledge()
@@ -353,6 +375,7 @@ class MainWindow(QMainWindow):
     def set_alarm_muted(self, muted: bool) -> None:
         self.settings.alarm_muted = muted
         self.alarm.set_muted(muted)
+        self._show_alarm_status()
         self._save_settings()
 
     def _refresh_alarm(self, snap: Any) -> None:

@@ -1,9 +1,10 @@
 """The cockpit's keyboard: which key does what, E-STOP on every window, hold-a-key-to-arm.
 
 - `SHORTCUTS` is the one list the Help → Shortcuts view shows and the window binds.
-- `ActionOnEveryWindow` adds an action (E-STOP) to each top-level window the application
-  shows — the calibration wizard, file dialogs, message boxes — because an application-wide
-  shortcut that lives on the main window alone is blocked while a modal dialog shadows it.
+- `ActionOnEveryWindow` adds an action (E-STOP) to each top-level window of the application
+  as it gets the focus — the calibration wizard, file dialogs, message boxes — because an
+  application-wide shortcut that lives on the main window alone is blocked while a modal dialog
+  shadows it.
 - `KeyHold` turns "key held down" into begin / cancel calls, ignoring auto-repeat, so arming by
   keyboard takes the same deliberate hold as the button.
 GUI thread only; emits operator requests, never decides safety.
@@ -50,16 +51,19 @@ SHORTCUTS: tuple[Shortcut, ...] = (
 
 
 class ActionOnEveryWindow(QObject):
-    """Installed on the QApplication: every top-level window that is shown gets `actions`."""
+    """Every top-level window of the application gets `actions` when it becomes the focus
+    window, before any key reaches it. Follows QGuiApplication.focusWindowChanged rather than
+    an application-wide event filter: a filter would run Python for every event of every
+    widget, holding the GIL the input thread needs."""
 
     def __init__(self, actions: list[QAction], parent: QObject | None = None) -> None:
         super().__init__(parent)
         self._actions = actions
-        app = QApplication.instance()
-        if app is not None:
-            app.installEventFilter(self)
-            for widget in QApplication.topLevelWidgets():
-                self._attach(widget)
+        self._app = QApplication.instance()
+        if self._app is not None:
+            self._app.focusWindowChanged.connect(self._focus_changed)
+        for widget in QApplication.topLevelWidgets():
+            self._attach(widget)
 
     def _attach(self, widget: QWidget) -> None:
         present = widget.actions()
@@ -67,15 +71,19 @@ class ActionOnEveryWindow(QObject):
             if action not in present:
                 widget.addAction(action)
 
-    def eventFilter(self, watched: QObject, event: QEvent) -> bool:
-        if event.type() == QEvent.Type.Show and isinstance(watched, QWidget) and watched.isWindow():
-            self._attach(watched)
-        return False
+    def _focus_changed(self, window: object) -> None:
+        if window is None:
+            return
+        for widget in QApplication.topLevelWidgets():
+            if widget.windowHandle() is window:
+                self._attach(widget)
 
     def remove(self) -> None:
-        app = QApplication.instance()
-        if app is not None:
-            app.removeEventFilter(self)
+        if self._app is not None:
+            try:
+                self._app.focusWindowChanged.disconnect(self._focus_changed)
+            except (RuntimeError, TypeError):
+                pass  # already disconnected
         for widget in QApplication.topLevelWidgets():
             for action in self._actions:
                 widget.removeAction(action)
@@ -84,8 +92,9 @@ class ActionOnEveryWindow(QObject):
 class KeyHold(QObject):
     """Installed on a window: `key` pressed (not auto-repeat) calls `begin`, released `cancel`.
 
-    Keys go to the focused child first; the filter sits on the application and looks only at
-    events for widgets inside `window`, so the key works wherever the focus is in it."""
+    A key goes to the focused child first and travels up to the window when the child ignores
+    it (function keys are ignored by every input field), so the filter sits on the window
+    alone: no Python runs for the events of other widgets."""
 
     def __init__(
         self,
@@ -100,17 +109,13 @@ class KeyHold(QObject):
         self._begin = begin
         self._cancel = cancel
         self.held = False
-        app = QApplication.instance()
-        if app is not None:
-            app.installEventFilter(self)
+        window.installEventFilter(self)
 
     def eventFilter(self, watched: QObject, event: QEvent) -> bool:
         kind = event.type()
         if kind not in (QEvent.Type.KeyPress, QEvent.Type.KeyRelease):
             return False
         if not isinstance(event, QKeyEvent) or event.key() != self._key:
-            return False
-        if not isinstance(watched, QWidget) or watched.window() is not self._window:
             return False
         if event.isAutoRepeat():
             return True  # the key is still down; X11 sends press/release pairs while held
@@ -123,9 +128,7 @@ class KeyHold(QObject):
         return True
 
     def remove(self) -> None:
-        app = QApplication.instance()
-        if app is not None:
-            app.removeEventFilter(self)
+        self._window.removeEventFilter(self)
 
 
 def application_shortcut(parent: QObject, text: str, key: str, slot: Callable[[], None]) -> QAction:

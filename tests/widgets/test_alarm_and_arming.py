@@ -10,7 +10,7 @@ from types import SimpleNamespace
 import pytest
 from PySide6.QtCore import QPoint, Qt
 from PySide6.QtTest import QTest
-from PySide6.QtWidgets import QDialog, QFileDialog
+from PySide6.QtWidgets import QDialog, QFileDialog, QLineEdit
 
 from app.alarm import AlarmController, SystemPlayer, alarm_for, write_tone
 from app.core.types import SafetyState, VehicleState
@@ -188,8 +188,19 @@ def test_ack_key_and_mute_setting(cockpit, qtbot, tmp_path):
     w.estop()
     qtbot.waitUntil(lambda: w.banner.flashing(), timeout=3000)
     assert player.plays == 0  # muted: flashes only
+    assert w.alarm_status.isVisible() and "muted" in w.alarm_status.text()
     QTest.keyClick(w, Qt.Key.Key_F9)
     assert not w.banner.flashing()
+
+
+def test_no_sound_player_stays_said_in_the_status_bar(cockpit, qtbot):
+    w = cockpit(alarm_player=FakePlayer(available=False))
+    assert not w.alarm_status.isVisible()
+    w.estop()
+    qtbot.waitUntil(lambda: w.banner.flashing(), timeout=3000)
+    qtbot.waitUntil(lambda: w.alarm_status.isVisible(), timeout=3000)
+    assert w.alarm_status.text() == "no alarm sound"
+    assert "pw-play" in w.alarm_status.toolTip()
 
 
 # ---------------------------------------------------------------- hold to arm
@@ -228,6 +239,14 @@ def test_arm_needs_a_hold_by_button_and_by_key(cockpit, qtbot):
     qtbot.waitUntil(lambda: bool(arms), timeout=5000)
     QTest.keyRelease(w, Qt.Key.Key_F7)
     assert arms[0] - start >= 0.95
+    # With the focus in a text field the held key still reaches the window and arms.
+    assert w.select_tab("Connections")
+    field = w.connections.findChild(QLineEdit)
+    field.setFocus()
+    qtbot.waitUntil(field.hasFocus, timeout=2000)
+    QTest.keyPress(field, Qt.Key.Key_F7)
+    qtbot.waitUntil(lambda: len(arms) == 2, timeout=5000)
+    QTest.keyRelease(field, Qt.Key.Key_F7)
 
 
 def test_engage_disengage_disarm_shortcuts(cockpit, qtbot):
