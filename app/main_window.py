@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QObject, Qt, QTimer, Signal
+from PySide6.QtCore import QObject, QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QCloseEvent, QIcon
 from PySide6.QtWidgets import (
     QFrame,
@@ -97,13 +97,37 @@ class StartOptions:
     demo_fallback: bool = False
 
 
+class _VerticalScroll(QScrollArea):
+    """A tab page that scrolls up and down only: a tall panel scrolls on a 600-pixel screen
+    instead of squeezing its fields on top of each other, while its width still counts in the
+    layout (no sideways scrolling of a panel that is merely wide)."""
+
+    respect_width = True  # wide layout: the column grows to the page; compact: it scrolls
+
+    def set_respect_width(self, respect: bool) -> None:
+        self.respect_width = respect
+        policy = (
+            Qt.ScrollBarPolicy.ScrollBarAlwaysOff
+            if respect
+            else Qt.ScrollBarPolicy.ScrollBarAsNeeded
+        )
+        self.setHorizontalScrollBarPolicy(policy)
+        self.updateGeometry()
+
+    def minimumSizeHint(self) -> QSize:
+        page = self.widget()
+        if not self.respect_width or page is None:
+            return QSize(120, 120)
+        bar = self.verticalScrollBar().sizeHint().width()
+        return QSize(page.minimumSizeHint().width() + bar + 2 * self.frameWidth(), 120)
+
+
 def _scrolled(page: QWidget) -> QScrollArea:
-    """A tab page in a scroll area: a tall panel scrolls on a 600-pixel screen instead of
-    squeezing its fields on top of each other."""
-    area = QScrollArea()
+    area = _VerticalScroll()
     area.setWidget(page)
     area.setWidgetResizable(True)
     area.setFrameShape(QFrame.Shape.NoFrame)
+    area.set_respect_width(True)
     return area
 
 
@@ -402,7 +426,7 @@ class MainWindow(QMainWindow):
         """Two columns of tabs: Controls / Devices / Link | Vehicle / Plot / Tuning / …"""
         self._compact_split = QSplitter(Qt.Orientation.Horizontal)
         self._compact_split.addWidget(self.side_tabs)
-        self._compact_split.setStretchFactor(0, 4)
+        self._compact_split.setStretchFactor(0, 3)
         return self._compact_split
 
     def _arrange(self, compact: bool) -> None:
@@ -429,6 +453,8 @@ class MainWindow(QMainWindow):
             group.style().polish(group)
         self._columns[1].removeWidget(self.tabs)
         self.vehicle.set_compact(compact)
+        for page in self.tabs.findChildren(_VerticalScroll):
+            page.set_respect_width(not compact)
         if compact:
             self.side_tabs.addTab(self.controls_group, "Controls")
             self.side_tabs.addTab(self.devices_group, "Devices")
@@ -436,7 +462,9 @@ class MainWindow(QMainWindow):
             self.tabs.insertTab(0, self.vehicle_group, "Vehicle")
             self.tabs.insertTab(1, self.plot_group, "Plot")
             self._compact_split.addWidget(self.tabs)
-            self._compact_split.setStretchFactor(1, 6)
+            self._compact_split.setStretchFactor(1, 7)
+            # The bars need less room than the tabs' panels (the motion panel is wide).
+            self._compact_split.setSizes([370, 630])
             if not self._tab_chosen:
                 current = self.vehicle_group  # the horizon first, not the tuning form
         else:

@@ -10,6 +10,7 @@ from PySide6.QtWidgets import (
     QCheckBox,
     QLabel,
     QPushButton,
+    QScrollArea,
     QStyle,
     QStyleOptionButton,
     QTabBar,
@@ -113,6 +114,27 @@ def _tab_problems(bar: QTabBar) -> list[str]:
         need = _text_width(bar, bar.tabText(index))
         if need > rect.width() + SLACK_PX:
             out.append(f"tab text cut: {bar.tabText(index)!r} needs {need} px, has {rect.width()}")
+    return out
+
+
+def scroll_problems(root: QWidget) -> list[str]:
+    """A scrolled page wider or taller than its view must have the scroll bar to reach it."""
+    out = []
+    for area in root.findChildren(QScrollArea):
+        page = area.widget()
+        if not area.isVisible() or page is None or _inside_scrolled_content(area):
+            continue
+        need = page.minimumSizeHint()
+        view = area.viewport().size()
+        if need.width() > view.width() + SLACK_PX and not area.horizontalScrollBar().isVisible():
+            out.append(
+                f"page cut on the right: {_name(page)} needs {need.width()} px, has {view.width()}"
+            )
+        if need.height() > view.height() + SLACK_PX and not area.verticalScrollBar().isVisible():
+            out.append(
+                f"page cut at the bottom: {_name(page)} needs {need.height()} px, "
+                f"has {view.height()}"
+            )
     return out
 
 

@@ -6,10 +6,11 @@ from __future__ import annotations
 import pytest
 from PySide6.QtWidgets import QApplication
 
+from app.core.engine import free_udp_port
 from app.main_window import MainWindow, StartOptions
 from app.settings import GuiSettings
 from app.widgets.theme import apply_theme
-from tests.widgets.layout_check import overlap_problems, text_problems
+from tests.widgets.layout_check import overlap_problems, scroll_problems, text_problems
 
 SIZES = (
     (1024, 600),
@@ -39,12 +40,14 @@ def flying_window(qapp, tmp_path_factory):
     settings_file = tmp_path_factory.mktemp("sizes") / "settings.json"
     w = MainWindow(
         GuiSettings(),
-        StartOptions(sources=("demo",), fly=True),
+        # A motion output on loopback, so the live Motion panel is laid out and checked too.
+        StartOptions(sources=("demo",), fly=True, motion_out=f"udp:127.0.0.1:{free_udp_port()}"),
         settings_file=settings_file,
         alarm_player=SilentPlayer(),
     )
     w.show()
     assert w.start_core(), w.startup_label.text()
+    assert w.motion_live(), w.motion_message.text()
     yield w
     w.stop_core()
     w.close()
@@ -68,8 +71,23 @@ def settle(qtbot, w, size) -> None:
 def test_nothing_cut_or_overlapping(flying_window, qtbot, size):
     w = flying_window
     settle(qtbot, w, size)
-    problems = text_problems(w) + overlap_problems(w)
-    assert problems == [], "\n".join(problems)
+    problems = []
+    w.timer.stop()  # values stand still: a label that just grew gets its layout pass first
+    w.refresh()
+    QApplication.processEvents()
+    # Every tab of both tab widgets, each shown in turn (only what is visible can be checked).
+    for tabs in (w.side_tabs, w.tabs):
+        if not tabs.isVisible():
+            continue
+        for index in range(tabs.count()):
+            tabs.setCurrentIndex(index)
+            QApplication.processEvents()
+            found = text_problems(w) + overlap_problems(w) + scroll_problems(w)
+            problems += [f"[{tabs.tabText(index)}] {p}" for p in found]
+    w.tabs.setCurrentIndex(0)
+    w.side_tabs.setCurrentIndex(0)
+    w.timer.start()
+    assert problems == [], "\n".join(dict.fromkeys(problems))
 
 
 def test_small_screens_get_the_compact_layout(flying_window, qtbot):
