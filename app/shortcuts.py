@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from PySide6.QtCore import QEvent, QObject, Qt
-from PySide6.QtGui import QAction, QKeyEvent, QKeySequence
+from PySide6.QtGui import QAction, QKeyEvent, QKeySequence, QWindow
 from PySide6.QtWidgets import QApplication, QWidget
 
 from app.widgets.state_banner import (
@@ -62,8 +62,6 @@ class ActionOnEveryWindow(QObject):
         self._app = QApplication.instance()
         if self._app is not None:
             self._app.focusWindowChanged.connect(self._focus_changed)
-        for widget in QApplication.topLevelWidgets():
-            self._attach(widget)
 
     def _attach(self, widget: QWidget) -> None:
         present = widget.actions()
@@ -71,22 +69,22 @@ class ActionOnEveryWindow(QObject):
             if action not in present:
                 widget.addAction(action)
 
-    def _focus_changed(self, window: object) -> None:
+    def _focus_changed(self, window: QWindow | None) -> None:
         if window is None:
             return
-        for widget in QApplication.topLevelWidgets():
-            if widget.windowHandle() is window:
-                self._attach(widget)
+        # The top-level widget that owns this window (not a walk over every top-level widget:
+        # some may be half destroyed while another window takes the focus).
+        widget = QWidget.find(window.winId())
+        if widget is not None:
+            self._attach(widget.window())
 
     def remove(self) -> None:
+        """Stop following the focus (the actions go with their parent window)."""
         if self._app is not None:
             try:
                 self._app.focusWindowChanged.disconnect(self._focus_changed)
             except (RuntimeError, TypeError):
                 pass  # already disconnected
-        for widget in QApplication.topLevelWidgets():
-            for action in self._actions:
-                widget.removeAction(action)
 
 
 class KeyHold(QObject):

@@ -55,7 +55,7 @@ def window(qtbot, tmp_path):
     def make(options: StartOptions, **kwargs) -> MainWindow:
         w = MainWindow(GuiSettings(), options, settings_file=tmp_path / "settings.json", **kwargs)
         qtbot.addWidget(w)
-        w.resize(1400, 900)
+        w.resize(1600, 1000)  # the wide layout: every panel visible at once
         w.show()
         assert w.start_core(), w.startup_label.text()
         windows.append(w)
