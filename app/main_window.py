@@ -674,6 +674,7 @@ class MainWindow(QMainWindow):
         self.input_thread = None
         self.tuning.set_core(None)
         self._show_motion_page(False)
+        self.alarm.update("")  # no core, no state to sound an alarm about
         if core is None:
             return
         if thread is not None and not thread.stop():

@@ -293,3 +293,19 @@ def test_f12_from_a_modal_dialog_and_the_wizard(cockpit, qtbot):
     QTest.keyClick(wizard, Qt.Key.Key_F12)
     assert len(stops) == 3
     wizard.close()
+
+
+def test_link_lost_while_armed_raises_the_alarm(cockpit, qtbot):
+    """The real core: arm the built-in vehicle, then it goes silent; the link timeout in the
+    core's state raises the alarm (LINK LOST, or FAILSAFE if the arbiter steps in first)."""
+    player = FakePlayer()
+    w = cockpit(alarm_player=player)
+    core = w.core
+    qtbot.waitUntil(lambda: core.snapshot().vehicle.link_up, timeout=5000)
+    core.arm()
+    qtbot.waitUntil(lambda: core.snapshot().vehicle.armed, timeout=5000)
+    assert w.banner.alarm() == "" and player.plays == 0
+    core.sim_vehicle.stop()
+    qtbot.waitUntil(lambda: w.banner.alarm() in ("LINK LOST", "FAILSAFE"), timeout=15000)
+    assert w.banner.flashing() and player.plays >= 1
+    assert not core.snapshot().vehicle.link_up
