@@ -309,3 +309,14 @@ def test_link_lost_while_armed_raises_the_alarm(cockpit, qtbot):
     qtbot.waitUntil(lambda: w.banner.alarm() in ("LINK LOST", "FAILSAFE"), timeout=15000)
     assert w.banner.flashing() and player.plays >= 1
     assert not core.snapshot().vehicle.link_up
+
+
+def test_alarm_mute_setting_reads_a_bool_and_names_a_bad_value(tmp_path):
+    path = tmp_path / "settings.json"
+    path.write_text('{"alarm_muted": true}', encoding="utf-8")
+    settings, problems = load_settings(path)
+    assert settings.alarm_muted is True and problems == []
+    path.write_text('{"alarm_muted": "yes"}', encoding="utf-8")
+    settings, problems = load_settings(path)
+    assert settings.alarm_muted is False
+    assert len(problems) == 1 and "alarm_muted" in problems[0] and "expected bool" in problems[0]
