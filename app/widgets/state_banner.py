@@ -101,8 +101,8 @@ class StateBanner(QWidget):
         grid.setVerticalSpacing(4)
         columns = len(buttons)
         grid.addWidget(self.state_label, 0, 0, 1, columns)
-        grid.addWidget(self.reason_label, 1, 0, 1, columns - 2)
-        grid.addWidget(self.alarm_label, 1, columns - 2, 1, 2)
+        grid.addWidget(self.reason_label, 1, 0, 1, 2)
+        grid.addWidget(self.alarm_label, 1, 2, 1, columns - 2)
         for column, button in enumerate(buttons):
             grid.addWidget(button, 2, column)
         grid.addWidget(self.estop_button, 0, columns, 3, 1)

@@ -86,6 +86,12 @@ def test_nothing_cut_or_overlapping(flying_window, qtbot, size):
             problems += [f"[{tabs.tabText(index)}] {p}" for p in found]
     w.tabs.setCurrentIndex(0)
     w.side_tabs.setCurrentIndex(0)
+    # The banner with its longest alarm hint (shown in the row under the state).
+    for alarm in ("LINK LOST", "FAILSAFE", "ESTOP"):
+        w.banner.set_alarm(alarm, acknowledged=False)
+        QApplication.processEvents()
+        problems += [f"[alarm {alarm}] {p}" for p in text_problems(w.banner)]
+    w.banner.set_alarm("", acknowledged=False)
     w.timer.start()
     assert problems == [], "\n".join(dict.fromkeys(problems))
 
