@@ -22,14 +22,16 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QObject, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence
+from PySide6.QtCore import QObject, QSize, Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QCloseEvent, QIcon
 from PySide6.QtWidgets import (
+    QFrame,
     QGroupBox,
     QHBoxLayout,
     QLabel,
     QMainWindow,
     QPushButton,
+    QScrollArea,
     QSplitter,
     QStackedWidget,
     QTabWidget,
@@ -46,8 +48,17 @@ from app.widgets.devices_panel import DeviceRow, DevicesPanel
 from app.widgets.link_panel import LinkPanel
 from app.widgets.log_panel import LogPanel
 from app.widgets.pedal_view import PedalView
+from app.widgets.responsive_body import ResponsiveBody
 from app.widgets.signal_plot import SignalPlot
-from app.widgets.state_banner import ESTOP_SHORTCUT, StateBanner
+from app.widgets.state_banner import (
+    ACK_SHORTCUT,
+    ARM_SHORTCUT,
+    DISARM_SHORTCUT,
+    DISENGAGE_SHORTCUT,
+    ENGAGE_SHORTCUT,
+    ESTOP_SHORTCUT,
+    StateBanner,
+)
 from app.widgets.stick_view import StickView
 from app.widgets.vehicle_panel import VehiclePanel
 
@@ -68,6 +79,7 @@ BAR_LABELS = {
 TOE_BRAKES = ("toe_brake_left", "toe_brake_right")
 STATUS_MESSAGE_MS = 8000
 NO_MOTION_TEXT = "No motion platform configured — set one in Connections."
+MINIMUM_SIZE = (1024, 600)  # a 7" cockpit panel
 ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
 
 
@@ -83,6 +95,40 @@ class StartOptions:
     motion_config: str | None = None  # overrides the remembered motion config for this run only
     # No device found and the built-in vehicle in use: fly the demo pilot instead (bare start).
     demo_fallback: bool = False
+
+
+class _VerticalScroll(QScrollArea):
+    """A tab page that scrolls up and down only: a tall panel scrolls on a 600-pixel screen
+    instead of squeezing its fields on top of each other, while its width still counts in the
+    layout (no sideways scrolling of a panel that is merely wide)."""
+
+    respect_width = True  # wide layout: the column grows to the page; compact: it scrolls
+
+    def set_respect_width(self, respect: bool) -> None:
+        self.respect_width = respect
+        policy = (
+            Qt.ScrollBarPolicy.ScrollBarAlwaysOff
+            if respect
+            else Qt.ScrollBarPolicy.ScrollBarAsNeeded
+        )
+        self.setHorizontalScrollBarPolicy(policy)
+        self.updateGeometry()
+
+    def minimumSizeHint(self) -> QSize:
+        page = self.widget()
+        if not self.respect_width or page is None:
+            return QSize(120, 120)
+        bar = self.verticalScrollBar().sizeHint().width()
+        return QSize(page.minimumSizeHint().width() + bar + 2 * self.frameWidth(), 120)
+
+
+def _scrolled(page: QWidget) -> QScrollArea:
+    area = _VerticalScroll()
+    area.setWidget(page)
+    area.setWidgetResizable(True)
+    area.setFrameShape(QFrame.Shape.NoFrame)
+    area.set_respect_width(True)
+    return area
 
 
 class CoreEvents(QObject):
@@ -121,6 +167,7 @@ class MainWindow(QMainWindow):
         *,
         core_factory: Callable[[Any], Any] = _default_core_factory,
         settings_file: Path | None = None,
+        alarm_player: Any | None = None,
     ) -> None:
         super().__init__()
         self.settings = settings
@@ -151,12 +198,8 @@ class MainWindow(QMainWindow):
         self._events = CoreEvents(self)
         self._events.event.connect(self._on_core_event)
 
-        self.estop_action = QAction(f"E-STOP ({ESTOP_SHORTCUT})", self)
-        self.estop_action.setShortcut(QKeySequence(ESTOP_SHORTCUT))
-        # Application-wide: works from the calibration wizard and every dialog too.
-        self.estop_action.setShortcutContext(Qt.ShortcutContext.ApplicationShortcut)
-        self.estop_action.triggered.connect(self.estop)
-        self.addAction(self.estop_action)
+        self._build_shortcuts()
+        self._build_alarm(alarm_player)
 
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)
@@ -220,42 +263,239 @@ class MainWindow(QMainWindow):
         self.tuning.config_changed.connect(self._tuning_changed)
         self.tuning.profile_saved.connect(self._tuning_save)
         self.tabs = QTabWidget()
-        self.tabs.addTab(self.tuning, "Tuning")
-        self.tabs.addTab(self.connections, "Connections")
-        self.tabs.addTab(self.log_panel, "Session log")
+        self._tab_chosen = False  # --tab or a click: the compact layout keeps that tab
+        self.tabs.tabBarClicked.connect(lambda _index: setattr(self, "_tab_chosen", True))
+        self.tabs.setObjectName("mainTabs")
+        self.tabs.setUsesScrollButtons(False)  # a tab that does not fit is a layout bug
+        self.tabs.addTab(_scrolled(self.tuning), "Tuning")
+        self.tabs.addTab(_scrolled(self.connections), "Connections")
+        self.tabs.addTab(_scrolled(self.log_panel), "Session log")
         self.motion_panel = self._make_motion_panel()
         if self.motion_panel is not None:
-            self.tabs.addTab(self._motion_tab(self.motion_panel), "Motion")
+            self.tabs.addTab(_scrolled(self._motion_tab(self.motion_panel)), "Motion")
 
-        left = QVBoxLayout()
-        left.addWidget(self._group("Devices", self.devices), 2)
-        left.addWidget(self._group("Controls", controls), 5)
-        centre = QVBoxLayout()
-        centre.addWidget(self._group("Input vs output", self.plot), 3)
-        centre.addWidget(self.tabs, 2)
-        right = QVBoxLayout()
-        right.addWidget(self._group("Vehicle", self.vehicle), 4)
-        right.addWidget(self._group("Link", self.link), 1)
-
-        body = QSplitter(Qt.Orientation.Horizontal)
-        for layout, stretch in ((left, 4), (centre, 4), (right, 3)):
-            holder = QWidget()
-            layout.setContentsMargins(0, 0, 0, 0)
-            holder.setLayout(layout)
-            body.addWidget(holder)
-            body.setStretchFactor(body.count() - 1, stretch)
-        body.setSizes([400, 400, 300])  # initial split in the same 4 : 4 : 3 proportion
+        self.devices_group = self._group("Devices", self.devices)
+        self.controls_group = self._group("Controls", controls)
+        self.plot_group = self._group("Input vs output", self.plot)
+        self.vehicle_group = self._group("Vehicle", self.vehicle)
+        self.link_group = self._group("Link", self.link)
+        self.side_tabs = QTabWidget()  # the compact layout's left column
+        self.side_tabs.setObjectName("sideTabs")
+        self.side_tabs.setUsesScrollButtons(False)
+        self.body = ResponsiveBody(self._wide_page(), self._compact_page(), self._arrange)
         root = QWidget()
         outer = QVBoxLayout(root)
-        outer.setContentsMargins(8, 8, 8, 4)
+        outer.setContentsMargins(8, 4, 8, 4)
+        outer.setSpacing(4)
         outer.addWidget(self.banner)
         outer.addWidget(self.startup_label)
-        outer.addWidget(body, 1)
+        outer.addWidget(self.body, 1)
         self.setCentralWidget(root)
+        self.setMinimumSize(*MINIMUM_SIZE)
         self.statusBar().showMessage("starting…")
+
+    def _build_shortcuts(self) -> None:
+        """Keys (app.shortcuts.SHORTCUTS) and the menu bar. E-STOP and acknowledge are added to
+        every top-level window (the wizard, file dialogs): an application shortcut on this
+        window alone is blocked while a modal dialog is up."""
+        from app.shortcuts import (
+            HELP_SHORTCUT,
+            ActionOnEveryWindow,
+            KeyHold,
+            application_shortcut,
+            window_shortcut,
+        )
+
+        self.estop_action = application_shortcut(self, "E-STOP", ESTOP_SHORTCUT, self.estop)
+        self.ack_action = application_shortcut(
+            self, "Acknowledge alarm", ACK_SHORTCUT, self.acknowledge_alarm
+        )
+        self._every_window = ActionOnEveryWindow([self.estop_action, self.ack_action], self)
+        self.addAction(self.estop_action)
+        self.addAction(self.ack_action)
+        self.engage_action = window_shortcut(self, "Engage", ENGAGE_SHORTCUT, self.engage)
+        self.disengage_action = window_shortcut(
+            self, "Disengage", DISENGAGE_SHORTCUT, lambda: self._command("disengage")
+        )
+        self.disarm_action = window_shortcut(
+            self, "Disarm", DISARM_SHORTCUT, lambda: self._command("disarm")
+        )
+        # Arming by key is a hold, like the button: F7 down starts the fill, up cancels it.
+        self.arm_key = KeyHold(
+            self,
+            ARM_SHORTCUT,
+            self.banner.arm_button.begin_hold,
+            self.banner.arm_button.cancel_hold,
+        )
+        self.mute_action = QAction("Mute alarm sound", self)
+        self.mute_action.setCheckable(True)
+        self.mute_action.setChecked(self.settings.alarm_muted)
+        self.mute_action.toggled.connect(self.set_alarm_muted)
+        self.shortcuts_action = window_shortcut(
+            self, "Keyboard shortcuts…", HELP_SHORTCUT, self.show_shortcuts
+        )
+        cockpit = self.menuBar().addMenu("&Cockpit")
+        for action in (
+            self.engage_action,
+            self.disengage_action,
+            self.disarm_action,
+            self.estop_action,
+        ):
+            cockpit.addAction(action)
+        alarm = self.menuBar().addMenu("&Alarm")
+        alarm.addAction(self.ack_action)
+        alarm.addAction(self.mute_action)
+        self.menuBar().addMenu("&Help").addAction(self.shortcuts_action)
+
+    def show_shortcuts(self) -> None:
+        from app.shortcuts import SHORTCUTS
+        from app.widgets.shortcuts_dialog import ShortcutsDialog
+
+        dialog = ShortcutsDialog(SHORTCUTS, self)
+        dialog.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        dialog.show()
+        self.shortcuts_dialog = dialog
+
+    def _build_alarm(self, player: Any | None) -> None:
+        """The alarm follows the core's state (app.alarm.alarm_for); the tone repeats until
+        acknowledged (banner click or ACK_SHORTCUT); mutable from the Alarm menu."""
+        from app.alarm import AlarmController, SystemPlayer
+
+        self.alarm = AlarmController(
+            player if player is not None else SystemPlayer(),
+            muted=self.settings.alarm_muted,
+            parent=self,
+        )
+        self.alarm.changed.connect(self.banner.set_alarm)
+        self.alarm.notice.connect(self._alarm_notice)
+        self.banner.acknowledge_requested.connect(self.acknowledge_alarm)
+        # Stays in the status bar's corner (a transition message would overwrite a plain one).
+        self.alarm_status = QLabel()
+        self.alarm_status.setObjectName("alarmStatus")
+        self.statusBar().addPermanentWidget(self.alarm_status)
+        self._no_alarm_sound = ""
+        self._show_alarm_status()
+
+    def _alarm_notice(self, text: str) -> None:
+        self._no_alarm_sound = text
+        self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
+        self._show_alarm_status()
+
+    def _show_alarm_status(self) -> None:
+        if self.settings.alarm_muted:
+            text, tip = "alarm sound muted", "Alarm → Mute alarm sound turns it back on"
+        elif self._no_alarm_sound:
+            text, tip = "no alarm sound", self._no_alarm_sound
+        else:
+            text, tip = "", ""
+        self.alarm_status.setText(text)
+        self.alarm_status.setToolTip(tip)
+        self.alarm_status.setVisible(bool(text))
+
+    def acknowledge_alarm(self) -> None:
+        self.alarm.acknowledge()
+
+    def set_alarm_muted(self, muted: bool) -> None:
+        self.settings.alarm_muted = muted
+        self.alarm.set_muted(muted)
+        self._show_alarm_status()
+        self._save_settings()
+
+    def _refresh_alarm(self, snap: Any) -> None:
+        from app.alarm import alarm_for
+
+        self.alarm.update(alarm_for(snap))
+
+    # ------------------------------------------------------------------ layout: wide / compact
+    def _wide_page(self) -> QWidget:
+        """Three columns: devices + controls | plot + tabs | vehicle + link."""
+        self._columns: list[QVBoxLayout] = []
+        self._wide_split = QSplitter(Qt.Orientation.Horizontal)
+        for stretch in (4, 4, 3):
+            holder = QWidget()
+            column = QVBoxLayout(holder)
+            column.setContentsMargins(0, 0, 0, 0)
+            self._columns.append(column)
+            self._wide_split.addWidget(holder)
+            self._wide_split.setStretchFactor(self._wide_split.count() - 1, stretch)
+        self._wide_split.setSizes([400, 400, 300])  # initial split in the 4 : 4 : 3 proportion
+        return self._wide_split
+
+    def _compact_page(self) -> QWidget:
+        """Two columns of tabs: Controls / Devices / Link | Vehicle / Plot / Tuning / …"""
+        self._compact_split = QSplitter(Qt.Orientation.Horizontal)
+        self._compact_split.addWidget(self.side_tabs)
+        self._compact_split.setStretchFactor(0, 3)
+        return self._compact_split
+
+    def _arrange(self, compact: bool) -> None:
+        """Move the instrument groups into the compact tabs or the wide columns (called by
+        ResponsiveBody when the window crosses the wide layout's minimum size)."""
+        groups = (
+            self.devices_group,
+            self.controls_group,
+            self.plot_group,
+            self.vehicle_group,
+            self.link_group,
+        )
+        current = self.tabs.currentWidget()
+        for group in groups:
+            for tabs in (self.side_tabs, self.tabs):
+                index = tabs.indexOf(group)
+                if index >= 0:
+                    tabs.removeTab(index)
+            for column in self._columns:
+                column.removeWidget(group)
+            group.setProperty("tabbed", compact)
+            group.setTitle("" if compact else group.property("title_text"))
+            group.style().unpolish(group)
+            group.style().polish(group)
+        self._columns[1].removeWidget(self.tabs)
+        self.vehicle.set_compact(compact)
+        for page in self.tabs.findChildren(_VerticalScroll):
+            page.set_respect_width(not compact)
+        if compact:
+            self.side_tabs.addTab(self.controls_group, "Controls")
+            self.side_tabs.addTab(self.devices_group, "Devices")
+            self.side_tabs.addTab(self.link_group, "Link")
+            self.tabs.insertTab(0, self.vehicle_group, "Vehicle")
+            self.tabs.insertTab(1, self.plot_group, "Plot")
+            self._compact_split.addWidget(self.tabs)
+            self._compact_split.setStretchFactor(1, 7)
+            # The bars need less room than the tabs' panels (the motion panel is wide).
+            self._compact_split.setSizes([370, 630])
+            if not self._tab_chosen:
+                current = self.vehicle_group  # the horizon first, not the tuning form
+        else:
+            left, centre, right = self._columns
+            # A third for the device list (a stick, a throttle and pedals show at 1440x900),
+            # the tabs get the larger share so the tuning form rarely scrolls.
+            left.addWidget(self.devices_group, 1)
+            left.addWidget(self.controls_group, 2)
+            centre.addWidget(self.plot_group, 2)
+            centre.addWidget(self.tabs, 3)
+            right.addWidget(self.vehicle_group, 4)
+            right.addWidget(self.link_group, 1)
+            for group in groups:
+                group.show()
+        if current is not None and self.tabs.indexOf(current) >= 0:
+            self.tabs.setCurrentWidget(current)
+
+    def is_compact(self) -> bool:
+        """True when the window shows the compact (tabbed) arrangement."""
+        return self.body.is_compact()
+
+    def _show_tab(self, widget: QWidget) -> None:
+        """Show the tab whose page is `widget` or holds it (pages sit in scroll areas)."""
+        for index in range(self.tabs.count()):
+            page = self.tabs.widget(index)
+            if page is widget or page.isAncestorOf(widget):
+                self.tabs.setCurrentIndex(index)
+                return
 
     def _group(self, title: str, content: QWidget | QVBoxLayout) -> QGroupBox:
         box = QGroupBox(title)
+        box.setProperty("title_text", title)  # the compact layout hides it (the tab says it)
         if isinstance(content, QWidget):
             layout = QVBoxLayout(box)
             layout.setContentsMargins(6, 6, 6, 6)
@@ -286,7 +526,7 @@ class MainWindow(QMainWindow):
         self.motion_message.setWordWrap(True)
         self.motion_message.setAlignment(Qt.AlignmentFlag.AlignCenter)
         go = QPushButton("Open Connections")
-        go.clicked.connect(lambda: self.tabs.setCurrentWidget(self.connections))
+        go.clicked.connect(lambda: self._show_tab(self.connections))
         message_page = QWidget()
         column = QVBoxLayout(message_page)
         column.addStretch(1)
@@ -307,6 +547,7 @@ class MainWindow(QMainWindow):
         for index in range(self.tabs.count()):
             if self.tabs.tabText(index).lower() == name.strip().lower():
                 self.tabs.setCurrentIndex(index)
+                self._tab_chosen = True
                 return True
         return False
 
@@ -432,6 +673,7 @@ class MainWindow(QMainWindow):
         self.input_thread = None
         self.tuning.set_core(None)
         self._show_motion_page(False)
+        self.alarm.update("")  # no core, no state to sound an alarm about
         if core is None:
             return
         if thread is not None and not thread.stop():
@@ -634,6 +876,7 @@ class MainWindow(QMainWindow):
             self._engage_note = ""
         reason = self._engage_note or snap.safety_reason
         self.banner.set_state(state, reason, armed=snap.vehicle.armed)
+        self._refresh_alarm(snap)
         self.vehicle.set_vehicle(snap.vehicle)
         stats = snap.link
         if stats is not None:
@@ -748,6 +991,9 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ shutdown
     def closeEvent(self, event: QCloseEvent) -> None:
         self.timer.stop()
+        self.alarm.update("")  # silences a tone still repeating
+        self._every_window.remove()
+        self.arm_key.remove()
         self.settings.geometry = bytes(self.saveGeometry().toHex()).decode("ascii")
         self._save_settings()
         self.stop_core()

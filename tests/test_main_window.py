@@ -55,7 +55,7 @@ def window(qtbot, tmp_path):
     def make(options: StartOptions, **kwargs) -> MainWindow:
         w = MainWindow(GuiSettings(), options, settings_file=tmp_path / "settings.json", **kwargs)
         qtbot.addWidget(w)
-        w.resize(1400, 900)
+        w.resize(1600, 1000)  # the wide layout: every panel visible at once
         w.show()
         assert w.start_core(), w.startup_label.text()
         windows.append(w)
@@ -183,7 +183,7 @@ def test_tuning_reaches_pipeline_at_once_and_saves(window, qtbot):
 
     w = window(StartOptions(sources=("demo",)))
     qtbot.waitUntil(lambda: w.tuning.device.count() == 3, timeout=3000)
-    w.tabs.setCurrentWidget(w.tuning)
+    assert w.select_tab("Tuning")
     device_id, code = w.tuning.device_id(), w.tuning.axis_code()
     w.tuning.dead_zone.setValue(20.0)  # shown in %
     assert w.core.pipeline.profile(device_id).axis(code).dead_zone == pytest.approx(0.2)

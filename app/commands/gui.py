@@ -19,6 +19,26 @@ from app.commands._arguments import seconds_or_zero
 DEFAULT_SIZE = (1600, 1000)
 
 
+MINIMUM_SIZE = (1024, 600)  # app.main_window.MINIMUM_SIZE, without importing Qt here
+
+
+def _window_size(text: str) -> tuple[int, int]:
+    """'1024x600' -> (1024, 600); argparse turns the ValueError into a usage message."""
+    width, sep, height = text.lower().partition("x")
+    try:
+        size = (int(width), int(height)) if sep else None
+    except ValueError:
+        size = None
+    if size is None or not (
+        MINIMUM_SIZE[0] <= size[0] <= 16384 and MINIMUM_SIZE[1] <= size[1] <= 16384
+    ):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give WIDTHxHEIGHT in pixels, at least "
+            f"{MINIMUM_SIZE[0]}x{MINIMUM_SIZE[1]} (e.g. 1920x1080)"
+        )
+    return size
+
+
 def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("GUI (no subcommand)")
     group.add_argument(
@@ -74,6 +94,14 @@ def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
         help="close the window after SECONDS (with --screenshot: take it then; default 5)",
     )
     group.add_argument(
+        "--size",
+        type=_window_size,
+        metavar="WxH",
+        help="open the window at this size in pixels, e.g. 1024x600 (default: the remembered "
+        f"size; with --screenshot {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}); the smallest is "
+        f"{MINIMUM_SIZE[0]}x{MINIMUM_SIZE[1]}",
+    )
+    group.add_argument(
         "--tab",
         metavar="NAME",
         help="open with this tab shown: Tuning, Connections, 'Session log' or Motion "
@@ -85,6 +113,12 @@ def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="settings file to read and write (default: XDG config dir / settings.json)",
     )
+
+
+def environ_uses_xcb_without_display() -> bool:
+    from app.platform_check import uses_xcb
+
+    return uses_xcb() and not os.environ.get("DISPLAY")
 
 
 def run_gui(args: argparse.Namespace) -> int:
@@ -112,6 +146,21 @@ def run_gui(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    if environ_uses_xcb_without_display():
+        print(
+            "motion-cockpit: QT_QPA_PLATFORM=xcb but DISPLAY is unset, so the cockpit window "
+            "cannot open. Set DISPLAY, or use `motion-cockpit bridge` headless.",
+            file=sys.stderr,
+        )
+        return 2
+    from app.platform_check import check_xcb
+
+    # Before Qt loads its xcb plugin: a missing system library is named with the install line
+    # instead of Qt's abort ("could not load the Qt platform plugin xcb").
+    missing = check_xcb()
+    if missing:
+        print(missing, file=sys.stderr)
+        return 3
 
     from PySide6.QtCore import QByteArray, QTimer
     from PySide6.QtWidgets import QApplication
@@ -151,7 +200,9 @@ def run_gui(args: argparse.Namespace) -> int:
         print(f"motion-cockpit: --tab {args.tab!r}: no such tab; choose {names}", file=sys.stderr)
         window.close()
         return 2
-    if settings.geometry and args.screenshot is None:
+    if args.size is not None:
+        window.resize(*args.size)
+    elif settings.geometry and args.screenshot is None:
         window.restoreGeometry(QByteArray.fromHex(settings.geometry.encode("ascii")))
     else:
         window.resize(*DEFAULT_SIZE)
