@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import pytest
 from PySide6.QtWidgets import QApplication, QFileDialog
 
 from app.main_window import MainWindow, StartOptions
@@ -41,23 +40,22 @@ def test_choosing_a_folder_emits_it_and_cancel_keeps_the_old_one(qtbot, tmp_path
     assert panel.folder() == chosen
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
 def test_an_unwritable_folder_is_refused_with_a_message(qtbot, tmp_path, monkeypatch):
     panel = LogPanel(tmp_path)
     qtbot.addWidget(panel)
     locked = tmp_path / "locked"
     locked.mkdir()
-    locked.chmod(0o500)
-    try:
-        answer_dialog(monkeypatch, str(locked), [])
-        with qtbot.assertNotEmitted(panel.folder_changed):
-            panel.folder_button.click()
-        assert panel.folder() == tmp_path
-        assert (
-            "not writable" in panel.folder_note.text() and str(locked) in panel.folder_note.text()
-        )
-    finally:
-        locked.chmod(0o700)
+    # CI runs as root, for whom a 0o500 folder is writable: the kernel's answer is stood in for.
+    real_access = os.access
+    monkeypatch.setattr(
+        "app.widgets.log_panel.os.access",
+        lambda path, mode: False if Path(path) == locked else real_access(path, mode),
+    )
+    answer_dialog(monkeypatch, str(locked), [])
+    with qtbot.assertNotEmitted(panel.folder_changed):
+        panel.folder_button.click()
+    assert panel.folder() == tmp_path
+    assert "not writable" in panel.folder_note.text() and str(locked) in panel.folder_note.text()
 
 
 def test_the_chosen_folder_is_remembered_and_logs_are_written_there(qtbot, tmp_path, monkeypatch):
