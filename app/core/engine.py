@@ -19,11 +19,11 @@ from typing import Any
 
 from app import __version__
 from app.core import xdg
-from app.core.control.safety import SafetyArbiter, SafetyConfig
+from app.core.control.safety import ControlResult, ControlStatus, SafetyArbiter, SafetyConfig
 from app.core.input.evdev_source import hotplug_opener
 from app.core.input.loop import InputLoop, make_hotplug
 from app.core.input.opener import open_sources
-from app.core.link import LinkStats, MavlinkLink, SendPolicy
+from app.core.link import LinkStats, MavlinkLink, SendPolicy, manual_control_payload
 from app.core.logs.session_log import LogStatus, SessionLog, device_to_dict
 from app.core.processing.pipeline import Pipeline
 from app.core.processing.profiles import (
@@ -45,8 +45,10 @@ from app.core.types import (
 
 log = logging.getLogger(__name__)
 
-SUPERVISOR_PERIOD_S = 0.02
 INPUT_IDLE_S = 0.005
+# While nothing comes from the devices in FAILSAFE / ESTOP (a lost stick sends no events), the
+# session log still gets a row this often, so the landing or the fall is in it.
+QUIET_LOG_PERIOD_NS = 20_000_000
 
 
 class CoreError(RuntimeError):
@@ -109,6 +111,8 @@ class CoreSnapshot:
     motion: Any | None
     dead_zones: dict[str, float]
     link_url: str
+    # The safety authority's view in words (app.core.control.safety.ControlStatus).
+    control: ControlStatus = field(default_factory=ControlStatus)
 
 
 def free_udp_port() -> int:
@@ -130,6 +134,15 @@ class _SafetyActions:
     def force_disarm(self) -> None:
         if self._core.link is not None:
             self._core.link.force_disarm()
+
+    def arm(self) -> None:
+        # The only call of link.arm() in the application: the authority decides when.
+        if self._core.link is not None:
+            self._core.link.arm()
+
+    def disarm(self) -> None:
+        if self._core.link is not None:
+            self._core.link.disarm()
 
     def set_mode(self, name: str) -> None:
         if self._core.link is not None:
@@ -158,10 +171,18 @@ class CockpitCore:
         self.motion: Any | None = None
         self.session_log: SessionLog | None = None
         self.safety = SafetyArbiter(
-            SafetyConfig(failsafe_action=config.failsafe_action),
+            SafetyConfig(
+                failsafe_action=config.failsafe_action,
+                auto_engage=config.auto_engage,
+                auto_arm=config.auto_arm,
+                # The looping demo pilot against the built-in vehicle may re-arm for its next
+                # circuit; nothing else ever re-arms by itself (docs/safety.md).
+                demo_loop=config.auto_arm and config.mavlink is None and config.sources == ["demo"],
+            ),
             _SafetyActions(self),
             clock=clock,
             on_transition=self._on_transition,
+            on_notice=lambda text: self._emit("notice", text),
         )
         self.loop = InputLoop(
             self._on_batch, self._on_device_event, stale_after_s=config.stale_after_s
@@ -175,9 +196,10 @@ class CockpitCore:
         self._round_frame: ControlFrame | None = None  # newest frame of this loop round
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._supervisor: threading.Thread | None = None
-        self._last_arm_try_ns = 0
         self._started = False
+        self._input_alive = False
+        self._last_quiet_row_ns = 0
+        self._decided_this_round = False
         self.startup_notes: list[str] = []
         self.estops = 0
         self.failsafes = 0
@@ -221,10 +243,6 @@ class CockpitCore:
         if cfg.log_dir is not None:
             self.start_log(cfg.log_dir)
         self._started = True
-        self._supervisor = threading.Thread(
-            target=self._supervise, name="cockpit-supervisor", daemon=True
-        )
-        self._supervisor.start()
 
     def _start_sim_vehicle(self) -> None:
         from app.core.sim.vehicle import SimVehicle
@@ -283,8 +301,6 @@ class CockpitCore:
         """Disengage cleanly: centred sticks (throttle held), then stop sending; close all."""
         self._stop.set()
         self.loop.wake()
-        if self._supervisor is not None and self._supervisor is not threading.current_thread():
-            self._supervisor.join(timeout=1.0)
         if self.link is not None and self.safety.state is SafetyState.ENGAGED:
             frame = self._latest_frame
             if frame is not None:
@@ -332,17 +348,57 @@ class CockpitCore:
                 device_id, info, profile.name if profile else "", state, ()
             )
 
+    @property
+    def running(self) -> bool:
+        """True while the core is started, not stopped, and its input loop is running."""
+        return self._started and not self._stop.is_set() and self._input_alive
+
     def run_input(self, stop_event: threading.Event) -> None:
         """Body of the input thread: the select loop until `stop_event` (or stop()) is set."""
-        while not (stop_event.is_set() or self._stop.is_set()):
-            # Short waits: spike-held samples and the neutral hold need timers on this thread.
-            self.loop.run_once(INPUT_IDLE_S)
-            self._flush_round()
-            now = self._clock()
-            frame = self.pipeline.tick(now)
-            if frame is not None:
-                self._dispatch(frame)
-            self.safety.tick(now)
+        self._input_alive = True
+        try:
+            while not (stop_event.is_set() or self._stop.is_set()):
+                # Short waits: spike-held samples, the neutral hold, the e-stop's force-disarm
+                # repeats and the one-shot automation need timers on this thread.
+                self.input_round(INPUT_IDLE_S)
+        finally:
+            self._input_alive = False
+
+    def input_round(self, timeout_s: float = 0.0) -> None:
+        """One round of the input thread: read, decide, send, then the authority's timers."""
+        self._decided_this_round = False
+        self.loop.run_once(timeout_s)
+        self._flush_round()
+        now = self._clock()
+        frame = self.pipeline.tick(now)
+        if frame is not None:
+            self._dispatch(frame)
+        link = self.link
+        self.safety.tick(now, link.vehicle() if link is not None else None)
+        if not self._decided_this_round:
+            self._log_quiet_row(now)
+
+    def _log_quiet_row(self, now: int) -> None:
+        """FAILSAFE / ESTOP with no device events (the lost stick is silent): log what goes
+        out and the vehicle anyway, so the session log keeps the landing or the fall."""
+        log_ = self.session_log
+        link = self.link
+        state = self.safety.state
+        if log_ is None or link is None or state not in (SafetyState.FAILSAFE, SafetyState.ESTOP):
+            return
+        if now - self._last_quiet_row_ns < QUIET_LOG_PERIOD_NS:
+            return
+        self._last_quiet_row_ns = now
+        base = self._latest_frame or ControlFrame(0.0, 0.0, 0.0, 0.0, 0, 0, 0)
+        shown = self.safety.output_view(base)
+        assert shown is not None
+        frame = replace(shown, t_event_ns=0, t_frame_ns=now, actions=(), from_input=False)
+        result = None
+        if state is SafetyState.FAILSAFE and self.safety.config.failsafe_action == "land":
+            # The link's keepalive repeats the centred land frame: that is what goes out.
+            payload = manual_control_payload(frame) if link.protocol == "manual-control" else {}
+            result = FrameResult(frame, "keepalive", protocol=link.protocol, payload=payload)
+        log_.write_frame(frame, result, state.value, link.vehicle())
 
     def wake(self) -> None:
         self.loop.wake()
@@ -374,6 +430,7 @@ class CockpitCore:
         self._decide(frame, send=True)
 
     def _decide(self, frame: ControlFrame, *, send: bool) -> None:
+        self._decided_this_round = True
         if frame.actions:
             self._handle_actions(frame.actions)
         link = self.link
@@ -461,7 +518,13 @@ class CockpitCore:
 
     def _on_link_event(self, kind: str, detail: Any) -> None:
         # Link loss needs no action here: the motion output parks by itself when telemetry goes
-        # stale and eases back in when it returns.
+        # stale and eases back in when it returns; the authority sees it in its next tick.
+        if kind == "command_result" and isinstance(detail, tuple) and detail[0] == "force_disarm":
+            # The authority repeats force-disarm at 10 Hz and reports its confirmation from the
+            # heartbeat (snapshot().control.estop_detail): one line per repeat says nothing.
+            text = str(getattr(detail[1], "text", ""))
+            if "replaced by a newer" in text:
+                return
         self._emit(kind, detail)
 
     def _emit(self, kind: str, payload: Any) -> None:
@@ -480,44 +543,42 @@ class CockpitCore:
     def remove_batch_listener(self, callback: Callable[[InputBatch], None]) -> None:
         self._batch_listeners = [cb for cb in self._batch_listeners if cb is not callback]
 
-    # ------------------------------------------------------------------ supervisor
-    def _supervise(self) -> None:
-        """Timers off the input thread: neutral-hold timing, --engage / --arm automation."""
-        while not self._stop.wait(SUPERVISOR_PERIOD_S):
-            now = self._clock()
-            if self.config.auto_engage and self.safety.state is SafetyState.DISENGAGED:
-                self.safety.request_engage()
-            if (
-                self.config.auto_arm
-                and self.safety.state is SafetyState.ENGAGED
-                and self.link is not None
-            ):
-                vehicle = self.link.vehicle()
-                if vehicle.link_up and not vehicle.armed and now - self._last_arm_try_ns > 3e9:
-                    self._last_arm_try_ns = now
-                    self.arm()
-
     # ------------------------------------------------------------------ operator commands
-    def engage(self) -> Any:
+    # Every engage, arm, disarm, e-stop and calibration hold goes through the authority
+    # (self.safety); nothing here calls link.arm() or engages by itself.
+    def _observe_vehicle(self) -> None:
+        if self.link is not None:
+            self.safety.observe_vehicle(self.link.vehicle())
+
+    def engage(self) -> ControlResult:
+        self._observe_vehicle()
         return self.safety.request_engage()
 
-    def disengage(self) -> None:
-        self.safety.disengage("operator")
+    def disengage(self) -> ControlResult:
+        return self.safety.disengage("operator")
 
-    def estop(self, source: str = "operator") -> None:
-        self.safety.estop(source)
+    def estop(self, source: str = "operator") -> ControlResult:
+        return self.safety.estop(source)
 
-    def reset_estop(self) -> None:
-        self.safety.reset_estop()
+    def reset_estop(self) -> ControlResult:
+        self._observe_vehicle()
+        if self.safety.reset_estop():
+            return ControlResult("done", "e-stop reset: engage again when ready (nothing re-arms)")
+        return ControlResult("refused", "no e-stop latched")
 
-    def arm(self) -> Any:
-        if self.link is None:
-            return None
-        handle = self.link.arm()
-        return handle
+    def arm(self) -> ControlResult:
+        self._observe_vehicle()
+        return self.safety.request_arm()
 
-    def disarm(self) -> Any:
-        return self.link.disarm() if self.link is not None else None
+    def disarm(self) -> ControlResult:
+        return self.safety.request_disarm()
+
+    def hold_for_calibration(self, who: str = "calibration") -> ControlResult:
+        self._observe_vehicle()
+        return self.safety.hold_for_calibration(who)
+
+    def release_calibration(self, who: str = "calibration") -> ControlResult:
+        return self.safety.release_calibration(who)
 
     def set_mode(self, name: str) -> Any:
         if self.link is None:
@@ -613,17 +674,26 @@ class CockpitCore:
                 replace(d, roles=tuple(owners.get(d.device_id, ()))) for d in self._devices.values()
             )
         link = self.link
+        if link is not None:
+            self.safety.observe_vehicle(link.vehicle())
+        control = self.safety.status()
+        # What is sent is what is shown: a lost device's last values are not shown as live,
+        # and in a failsafe the frame is the centred one that goes out.
+        lost = {d.device_id for d in devices if d.state == "lost"}
+        for device_id in lost:
+            axes.pop(device_id, None)
         return CoreSnapshot(
             t_ns=self._clock(),
-            frame=self._latest_frame,
+            frame=self.safety.output_view(self._latest_frame),
             axes=axes,
             devices=devices,
-            safety_state=self.safety.state,
-            safety_reason=self.safety.reason,
+            safety_state=control.state,
+            safety_reason=control.reason,
             vehicle=link.vehicle() if link is not None else VehicleState(),
             link=link.stats() if link is not None else None,
             log=self.session_log.status() if self.session_log is not None else None,
             motion=self.motion.snapshot() if self.motion is not None else None,
             dead_zones=self.pipeline.dead_zones(),
             link_url=self.link_url,
+            control=control,
         )

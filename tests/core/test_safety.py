@@ -7,7 +7,7 @@ import threading
 import pytest
 
 from app.core.control.safety import EngageResult, SafetyArbiter, SafetyConfig
-from app.core.types import ControlFrame, SafetyState
+from app.core.types import ControlFrame, SafetyState, VehicleState
 
 MS = 1_000_000
 
@@ -47,6 +47,16 @@ class Recorder:
         return [name for name, _ in self.calls]
 
 
+# A vehicle heartbeat on the link (engaging needs one), disarmed.
+VEHICLE_UP = VehicleState(link_up=True, system_id=1, component_id=1, t_heartbeat_ns=1)
+
+
+def linked_arbiter(*args, **kwargs) -> SafetyArbiter:
+    arbiter = SafetyArbiter(*args, **kwargs)
+    arbiter.observe_vehicle(VEHICLE_UP)
+    return arbiter
+
+
 def frame(roll=0.0, pitch=0.0, yaw=0.0, throttle=0.0, actions=(), seq=1, **kw) -> ControlFrame:
     return ControlFrame(roll, pitch, yaw, throttle, 0, 5, seq, actions=actions, **kw)
 
@@ -56,7 +66,7 @@ def rig():
     clock = Clock()
     actions = Recorder()
     seen = []
-    arbiter = SafetyArbiter(
+    arbiter = linked_arbiter(
         SafetyConfig(), actions, clock=clock, on_transition=lambda o, n, r: seen.append((o, n, r))
     )
     return arbiter, clock, actions, seen
@@ -213,7 +223,7 @@ def test_lost_device_blocks_engaging_until_fresh(rig):
 @pytest.mark.parametrize("kind", ["lost", "stale"])
 def test_failsafe_land_centres_sticks_and_switches_to_land(kind):
     clock, actions = Clock(), Recorder()
-    arbiter = SafetyArbiter(SafetyConfig(failsafe_action="land"), actions, clock=clock)
+    arbiter = linked_arbiter(SafetyConfig(failsafe_action="land"), actions, clock=clock)
     engage(arbiter, clock)
     arbiter.filter(frame(roll=0.6, pitch=-0.3, yaw=0.2, throttle=0.8, seq=7))
     actions.calls.clear()
@@ -230,7 +240,7 @@ def test_failsafe_land_centres_sticks_and_switches_to_land(kind):
 
 def test_failsafe_land_without_send_frame_stops_rather_than_repeat_the_pilot():
     clock, actions = Clock(), Recorder(with_send_frame=False)
-    arbiter = SafetyArbiter(SafetyConfig(failsafe_action="land"), actions, clock=clock)
+    arbiter = linked_arbiter(SafetyConfig(failsafe_action="land"), actions, clock=clock)
     engage(arbiter, clock)
     actions.calls.clear()
     arbiter.device_lost("stick-1")
@@ -239,7 +249,7 @@ def test_failsafe_land_without_send_frame_stops_rather_than_repeat_the_pilot():
 
 def test_failsafe_stop_sends_nothing():
     clock, actions = Clock(), Recorder()
-    arbiter = SafetyArbiter(SafetyConfig(failsafe_action="stop"), actions, clock=clock)
+    arbiter = linked_arbiter(SafetyConfig(failsafe_action="stop"), actions, clock=clock)
     engage(arbiter, clock)
     actions.calls.clear()
     arbiter.device_stale("stick-1")
@@ -250,7 +260,7 @@ def test_failsafe_stop_sends_nothing():
 
 def test_failsafe_disarm_force_disarms():
     clock, actions = Clock(), Recorder()
-    arbiter = SafetyArbiter(SafetyConfig(failsafe_action="disarm"), actions, clock=clock)
+    arbiter = linked_arbiter(SafetyConfig(failsafe_action="disarm"), actions, clock=clock)
     engage(arbiter, clock)
     actions.calls.clear()
     arbiter.device_lost("stick-1")
@@ -297,7 +307,7 @@ def test_disengage_stops_the_link_and_a_sweep_repeats_it(rig):
 
 def test_filter_submit_runs_under_the_lock_so_estop_cannot_slip_between():
     clock, actions = Clock(), Recorder()
-    arbiter = SafetyArbiter(SafetyConfig(), actions, clock=clock)
+    arbiter = linked_arbiter(SafetyConfig(), actions, clock=clock)
     engage(arbiter, clock)
     order: list[str] = []
     in_submit, release = threading.Event(), threading.Event()

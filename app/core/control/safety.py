@@ -1,36 +1,53 @@
-"""Safety arbiter: the one place that decides whether stick commands flow to the vehicle.
+"""Safety authority: the one place that decides whether stick commands flow, and who may engage,
+arm, disarm, stop and calibrate (docs/safety.md).
 
-States DISENGAGED → ENGAGED → (ESTOP | FAILSAFE). Engaging needs the neutral check (roll, pitch,
-yaw centred within their dead zone plus a margin, throttle at or below 5 %, held for 300 ms). An
-e-stop stops stick commands, force-disarms and parks the motion platform, and stays latched until
-`reset_estop()`. A lost or stale control device while engaged triggers the configured failsafe
-("land", "stop" or "disarm"; see docs/safety.md).
+States DISENGAGED → ENGAGED → (ESTOP | FAILSAFE). Engaging needs a vehicle heartbeat on the link,
+no lost control device, no calibration in progress and the neutral check (roll, pitch, yaw
+centred within their dead zone plus a margin, throttle at or below 5 %, held for 300 ms). An
+e-stop stops stick commands, force-disarms (repeated about 10 Hz from `tick()` until the
+vehicle's own heartbeat shows it disarmed, or the link is declared lost) and parks the motion
+platform; it stays latched until `reset_estop()`. A lost or stale control device while engaged
+triggers the configured failsafe ("land", "stop" or "disarm"); once the vehicle is seen
+disarmed the failsafe is over and the status says what to do next.
 
-Pure logic: no Qt, no I/O, the clock is injected. Thread-safe (GUI and input thread both call
-in). It must never block: side effects go through `SafetyActions`, whose methods are
-non-blocking, and they run after the arbiter's lock is released (except `filter`'s `submit`).
+Automation is one-shot: `auto_engage` engages once, `auto_arm` arms once on the first engage.
+An operator's Disengage or E-stop, any disarm the operator did not ask for, or a failsafe ends
+the automation for the run; nothing re-arms or re-engages until the operator asks. The only
+exception is `demo_loop` (the demo pilot against the built-in vehicle), which may re-arm after
+each of its own landings while it stays engaged — and says so in `auto_arm_note`.
+
+Pure logic: no Qt, no I/O, the clock is injected, the vehicle is what `observe_vehicle()` was
+last told. Thread-safe (GUI, signals and the input thread all call in). It never blocks: side
+effects go through `SafetyActions`, whose methods are non-blocking, and they run after the
+lock is released (except `filter`'s `submit`, which must run under it; see docs/safety.md).
 """
 
 from __future__ import annotations
 
 import logging
+import re
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple, Protocol
 
-from app.core.types import ControlFrame, SafetyState
+from app.core.types import ControlFrame, SafetyState, VehicleState
 
 log = logging.getLogger(__name__)
 
 FAILSAFE_ACTIONS = ("land", "stop", "disarm")
 _SWEEP_AFTER_NS = 5_000_000  # second stop_sending, for a frame submitted just after the first
 _MAX_TRANSITIONS = 1000
+_DEMO_REARM_AFTER_NS = 3_000_000_000  # the demo circuit waits this long on the ground
+ALARMS = ("", "ESTOP", "FAILSAFE", "LINK LOST")
 
 
 class SafetyActions(Protocol):
-    """What the arbiter can make happen. Every method must return at once (no waiting)."""
+    """What the authority can make happen. Every method must return at once (no waiting).
+
+    Optional, looked up with getattr: `send_frame(frame)` (land failsafe), `arm()`, `disarm()`
+    (an adapter without them cannot arm or disarm: the request is refused and says so)."""
 
     def stop_sending(self) -> None: ...
 
@@ -43,11 +60,12 @@ class SafetyActions(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class SafetyConfig:
-    """Neutral check and failsafe settings.
+    """Neutral check, failsafe and automation settings.
 
     `land_throttle` is the throttle sent during a "land" failsafe: mid-stick, which holds the
     climb rate in altitude-controlled modes and is close to hover in a stabilised manual mode,
-    so a refused mode change does not drop the vehicle."""
+    so a refused mode change does not drop the vehicle. `require_vehicle`: no engage and no arm
+    without a vehicle heartbeat on the link."""
 
     failsafe_action: str = "land"
     neutral_margin: float = 0.05
@@ -57,6 +75,11 @@ class SafetyConfig:
     land_mode: str = "LAND"
     land_throttle: float = 0.5
     default_dead_zone: float = 0.0
+    require_vehicle: bool = True
+    auto_engage: bool = False
+    auto_arm: bool = False
+    demo_loop: bool = False
+    estop_repeat_s: float = 0.1
 
     def __post_init__(self) -> None:
         if self.failsafe_action not in FAILSAFE_ACTIONS:
@@ -70,12 +93,49 @@ class SafetyConfig:
                 raise ValueError(f"safety setting {name} = {value!r}: must be 0 or more")
         if not 0.0 <= self.land_throttle <= 1.0:
             raise ValueError(f"land_throttle {self.land_throttle!r}: must be in 0..1")
+        if not self.estop_repeat_s > 0:
+            raise ValueError(f"estop_repeat_s {self.estop_repeat_s!r}: must be more than 0")
 
 
 @dataclass(frozen=True, slots=True)
 class EngageResult:
-    status: str  # "engaged" | "pending" | "refused"
+    """The answer to an operator request, in words.
+
+    status: "engaged" | "pending" | "refused" (engage), "done" (any other request carried out
+    or sent), "refused" (not done; `reason` says why and what to do)."""
+
+    status: str
     reason: str
+
+    @property
+    def ok(self) -> bool:
+        return self.status != "refused"
+
+
+ControlResult = EngageResult  # the same answer for every operator request
+
+
+@dataclass(frozen=True, slots=True)
+class ControlStatus:
+    """What the GUI and the bridge show: the authority's state in the pilot's words.
+
+    `armed` and `vehicle_known` come from the vehicle's heartbeat (never from an ack).
+    `alarm`: "" | "ESTOP" | "FAILSAFE" | "LINK LOST" (the link is down while engaged or armed)."""
+
+    state: SafetyState = SafetyState.DISENGAGED
+    reason: str = "not engaged yet"
+    armed: bool = False
+    vehicle_known: bool = False
+    link_up: bool = False
+    engage_allowed: bool = False
+    engage_blocker: str = "no control core"
+    arm_allowed: bool = False
+    arm_blocker: str = "no control core"
+    estop_detail: str = ""
+    next_step: str = ""
+    calibration_hold: str = ""
+    auto_arm_note: str = ""
+    alarm: str = ""
 
 
 class Transition(NamedTuple):
@@ -97,13 +157,16 @@ class _Fault:
 class _Effects:
     calls: list[Callable[[], None]] = field(default_factory=list)
     transitions: list[Transition] = field(default_factory=list)
+    notices: list[str] = field(default_factory=list)
 
 
 _CONTROL_ACTIONS = frozenset({"estop", "estop_reset", "engage", "disengage"})
+_NUMBER = re.compile(r"[-+]?\d+(\.\d+)?")
 
 
 class SafetyArbiter:
-    """See the module docstring. `filter(frame)` on the input thread; the rest from anywhere."""
+    """See the module docstring. `filter(frame)` and `tick()` on the input thread; the rest
+    from anywhere."""
 
     def __init__(
         self,
@@ -112,11 +175,13 @@ class SafetyArbiter:
         *,
         clock: Callable[[], int] = time.monotonic_ns,
         on_transition: Callable[[SafetyState, SafetyState, str], None] | None = None,
+        on_notice: Callable[[str], None] | None = None,
     ) -> None:
         self.config = config or SafetyConfig()
         self._actions = actions
         self._clock = clock
         self._on_transition = on_transition
+        self._on_notice = on_notice
         self._lock = threading.RLock()
         self._state = SafetyState.DISENGAGED
         self._reason = "not engaged yet"
@@ -130,6 +195,31 @@ class SafetyArbiter:
         self._pending_since_ns: int | None = None
         self._sweep_due = False
         self.last_engage_result = EngageResult("refused", "not requested")
+        # Vehicle as the link last reported it (heartbeat-based).
+        self._vehicle = VehicleState()
+        self._vehicle_known = False
+        self._seen_armed = False
+        # Automation: one-shot flags, cleared for good by the events the module docstring names.
+        self._auto_engage = self.config.auto_engage
+        self._auto_arm = self.config.auto_arm
+        self._demo_rearm = False
+        self._last_arm_ns = 0
+        self._armed_since_arm = False
+        self._operator_disarm = False
+        # E-stop confirmation.
+        self._estop_t_ns = 0
+        self._estop_confirm = ""  # "" | "pending" | "confirmed" | "link lost"
+        self._last_force_ns = 0
+        self.force_disarms_sent = 0
+        # Failsafe, calibration, what to say next.
+        self._failsafe_t_ns = 0
+        self._after_failsafe = False
+        self._calibration: dict[str, str] = {}
+        self._self_disarm_note = ""
+        self._last_notice_key = ""
+        self.arm_requests = 0
+        self.arms_sent = 0
+        self.auto_arms_sent = 0
 
     # ------------------------------------------------------------------ read-only views
     @property
@@ -155,10 +245,27 @@ class SafetyArbiter:
         with self._lock:
             return {device: fault.kind for device, fault in self._faults.items()}
 
+    @property
+    def estop_confirm(self) -> str:
+        """ "" (no e-stop), "pending", "confirmed" (disarmed in a heartbeat), "link lost"."""
+        return self._estop_confirm
+
     def set_dead_zones(self, dead_zones: dict[str, float]) -> None:
         """Per-role dead zone widths (normalised units) used by the neutral check."""
         with self._lock:
             self._dead_zones = {role: abs(float(width)) for role, width in dead_zones.items()}
+
+    def output_view(self, frame: ControlFrame | None) -> ControlFrame | None:
+        """The frame as it goes out in this state, for displays: the failsafe's centred frame
+        instead of the pilot's stale one. Other states show the pilot's sticks unchanged."""
+        if frame is None:
+            return None
+        with self._lock:
+            if self._state is SafetyState.FAILSAFE and self.config.failsafe_action == "land":
+                return self._land_frame(frame, frame.t_frame_ns)
+            if self._state is SafetyState.FAILSAFE:
+                return frame.centred()
+        return frame
 
     # ------------------------------------------------------------------ control path
     def filter(
@@ -189,50 +296,132 @@ class SafetyArbiter:
         self._run(effects)
         return out
 
-    def tick(self, now_ns: int | None = None) -> None:
-        """Timers without new frames: neutral hold of a still stick, engage timeout."""
+    def tick(self, now_ns: int | None = None, vehicle: VehicleState | None = None) -> None:
+        """Timers without new frames: neutral hold of a still stick, engage timeout, the
+        one-shot automation, e-stop force-disarm repeats and their confirmation, the end of a
+        failsafe. `vehicle`: the link's latest telemetry (same as `observe_vehicle`)."""
         effects = _Effects()
         with self._lock:
             now = self._clock() if now_ns is None else now_ns
+            if vehicle is not None:
+                self._set_vehicle(vehicle)
             if self._last_frame is not None:
                 self._observe(self._last_frame, now)
             self._advance(now, effects)
+            self._automation(now, effects)
+            self._vehicle_watch(now, effects)
             if self._output_state() is None:
                 self._sweep(now, effects)
         self._run(effects)
 
+    def observe_vehicle(self, vehicle: VehicleState) -> None:
+        """The link's latest telemetry (link_up, armed from the heartbeat, its receive time)."""
+        with self._lock:
+            self._set_vehicle(vehicle)
+
     # ------------------------------------------------------------------ operator commands
     def request_engage(self) -> EngageResult:
         """Engage now if the neutral check has held, "pending" while it holds, else refused
-        with what to fix ("pitch at +0.32, centre it")."""
+        with what to fix ("pitch at +0.32, centre it", "no vehicle heartbeat on the link")."""
         effects = _Effects()
         with self._lock:
             result = self._request_engage(self._clock(), effects)
         self._run(effects)
         return result
 
-    def disengage(self, reason: str = "operator") -> None:
-        """Stop sending (ENGAGED / FAILSAFE → DISENGAGED). An e-stop stays latched."""
+    def disengage(self, reason: str = "operator") -> EngageResult:
+        """Stop sending (ENGAGED / FAILSAFE → DISENGAGED). An e-stop stays latched. An
+        operator's disengage ends the automation: nothing re-engages until asked."""
         effects = _Effects()
         with self._lock:
-            self._disengage(reason, self._clock(), effects)
+            if reason != "shutdown":
+                self._end_automation()
+            result = self._disengage(reason, self._clock(), effects)
         self._run(effects)
+        return result
 
-    def estop(self, source: str = "operator") -> None:
+    def estop(self, source: str = "operator") -> EngageResult:
         """Stop stick commands, force-disarm, park the motion platform; latched until reset.
-        Called again while latched, the actions repeat (a second press re-sends the disarm)."""
+        Called again while latched it changes nothing: the force-disarm already repeats."""
         effects = _Effects()
         with self._lock:
             self._estop(source, self._clock(), effects)
         self._run(effects)
+        return EngageResult("done", self._estop_words())
 
     def reset_estop(self) -> bool:
-        """ESTOP → DISENGAGED; engaging then needs a fresh neutral check. False if not latched."""
+        """ESTOP → DISENGAGED; engaging then needs a fresh neutral check. False if not latched.
+        Never re-engages or re-arms."""
         effects = _Effects()
         with self._lock:
             done = self._reset_estop(self._clock(), effects)
         self._run(effects)
         return done
+
+    def request_arm(self) -> EngageResult:
+        """The operator asks to arm: sent once if nothing blocks it, else refused with why."""
+        effects = _Effects()
+        with self._lock:
+            self.arm_requests += 1
+            blocker = self._arm_blocker()
+            if blocker:
+                result = self._refuse_request("arm", blocker, effects)
+            else:
+                self._send_arm(self._clock(), effects, auto=False)
+                result = EngageResult("done", "arm sent: waiting for the vehicle")
+        self._run(effects)
+        return result
+
+    def request_disarm(self) -> EngageResult:
+        """The operator asks to disarm (a plain disarm, which autopilots refuse in the air; use
+        the e-stop to force it). Always allowed; ends the demo's re-arming."""
+        effects = _Effects()
+        with self._lock:
+            self._operator_disarm = True
+            self._demo_rearm = False
+            self._auto_arm = False
+            disarm = getattr(self._actions, "disarm", None)
+            if disarm is None:
+                return EngageResult("refused", "no vehicle link to disarm over")
+            effects.calls.append(disarm)
+        self._run(effects)
+        return EngageResult("done", "disarm sent: waiting for the vehicle")
+
+    def hold_for_calibration(self, who: str = "calibration") -> EngageResult:
+        """Calibration takes the controls: refused while the vehicle is armed; disengages
+        first when engaged; engaging and arming are refused until `release_calibration`."""
+        effects = _Effects()
+        with self._lock:
+            result = self._hold_for_calibration(who, effects)
+        self._run(effects)
+        return result
+
+    def _hold_for_calibration(self, who: str, effects: _Effects) -> EngageResult:
+        if self._vehicle.armed and self._vehicle.link_up:
+            return self._refuse_request(
+                "calibration",
+                "the vehicle is armed: land and disarm it before calibrating",
+                effects,
+            )
+        if self._state is SafetyState.ESTOP and self._estop_confirm == "pending":
+            return self._refuse_request(
+                "calibration", "e-stop: waiting for the vehicle to confirm disarm", effects
+            )
+        self._end_automation()
+        if self._state in (SafetyState.ENGAGED, SafetyState.FAILSAFE):
+            self._disengage(f"calibration ({who})", self._clock(), effects)
+        self._pending_since_ns = None
+        self._calibration[who] = who
+        log.info("controls held for calibration by %s", who)
+        return EngageResult("done", f"controls held for calibration ({who}): nothing is sent")
+
+    def release_calibration(self, who: str = "calibration") -> EngageResult:
+        """Calibration is over: the controls are free again (nothing re-engages by itself)."""
+        with self._lock:
+            if self._calibration.pop(who, None) is None:
+                return EngageResult("refused", f"no calibration hold by {who}")
+            log.info("calibration by %s released the controls", who)
+        return EngageResult("done", "calibration over: engage to fly")
 
     # ------------------------------------------------------------------ device health
     def device_lost(self, device_id: str, name: str | None = None) -> None:
@@ -262,7 +451,36 @@ class SafetyArbiter:
                 log.warning("control device %s %s (state %s)", label, kind, self._state.value)
         self._run(effects)
 
+    # ------------------------------------------------------------------ status for displays
+    def status(self) -> ControlStatus:
+        """A frozen view of everything the pilot needs to see (see `ControlStatus`)."""
+        with self._lock:
+            v = self._vehicle
+            engage_blocker = self._engage_blocker()
+            arm_blocker = self._arm_blocker()
+            return ControlStatus(
+                state=self._state,
+                reason=self._reason,
+                armed=v.armed and self._vehicle_known,
+                vehicle_known=self._vehicle_known,
+                link_up=v.link_up,
+                engage_allowed=not engage_blocker,
+                engage_blocker=engage_blocker,
+                arm_allowed=not arm_blocker,
+                arm_blocker=arm_blocker,
+                estop_detail=self._estop_words(),
+                next_step=self._next_step(engage_blocker),
+                calibration_hold=", ".join(self._calibration),
+                auto_arm_note=self._auto_arm_note(),
+                alarm=self._alarm(),
+            )
+
     # ------------------------------------------------------------------ internals (locked)
+    def _set_vehicle(self, vehicle: VehicleState) -> None:
+        self._vehicle = vehicle
+        if vehicle.link_up:
+            self._vehicle_known = True
+
     def _frame_action(self, name: str, now: int, effects: _Effects) -> None:
         if name not in _CONTROL_ACTIONS:
             return  # arm / disarm / mode / log / park: the engine's job
@@ -273,6 +491,7 @@ class SafetyArbiter:
         elif name == "engage":
             self._request_engage(now, effects)
         else:
+            self._end_automation()
             self._disengage("button", now, effects)
 
     def neutral_problem(self, frame: ControlFrame) -> str | None:
@@ -311,18 +530,51 @@ class SafetyArbiter:
         fault = next(iter(self._faults.values()))
         return f"{fault.name} {fault.kind}, reconnect it"
 
-    def _request_engage(self, now: int, effects: _Effects) -> EngageResult:
+    def _no_vehicle_text(self) -> str | None:
+        if not self.config.require_vehicle or self._vehicle.link_up:
+            return None
+        if self._vehicle_known:
+            return "vehicle link lost: no heartbeat from the vehicle"
+        return "no vehicle heartbeat on the link yet: is the vehicle running and sending to us?"
+
+    def _engage_blocker(self) -> str:
+        """Why engaging is refused now, before the neutral check ("" = may try)."""
+        if self._state is SafetyState.ENGAGED:
+            return "already engaged"
+        if self._state is SafetyState.ESTOP:
+            return f"{self._reason}: reset the e-stop first"
+        if self._calibration:
+            return f"calibration in progress ({', '.join(self._calibration)}): finish it first"
+        return self._fault_text() or self._no_vehicle_text() or ""
+
+    def _arm_blocker(self) -> str:
+        if self._state is SafetyState.ESTOP:
+            return f"{self._reason}: reset the e-stop first"
+        if self._calibration:
+            return f"calibration in progress ({', '.join(self._calibration)}): finish it first"
+        fault = self._fault_text()
+        if fault:
+            return fault
+        if self._state is SafetyState.FAILSAFE:
+            return "failsafe active: let the vehicle land, then engage again"
+        if not self._vehicle.link_up:
+            return "no vehicle heartbeat on the link: cannot arm"
+        if self._vehicle.armed:
+            return "already armed"
+        if getattr(self._actions, "arm", None) is None:
+            return "no vehicle link to arm over"
+        return ""
+
+    def _request_engage(self, now: int, effects: _Effects, *, auto: bool = False) -> EngageResult:
         if self._state is SafetyState.ENGAGED:
             return self._result(EngageResult("engaged", "already engaged"))
-        if self._state is SafetyState.ESTOP:
-            return self._result(EngageResult("refused", f"{self._reason}: reset the e-stop first"))
-        fault = self._fault_text()
-        if fault is not None:
-            return self._refuse(fault, effects)
+        blocker = self._engage_blocker()
+        if blocker:
+            return self._refuse(blocker, effects, auto=auto)
         if self._last_frame is not None:
             self._observe(self._last_frame, now)
             if self._neutral_since_ns is None:
-                return self._refuse(self._problem, effects)
+                return self._refuse(self._problem, effects, auto=auto)
             if self._hold_done(now):
                 self._engage(now, effects)
                 return self._result(EngageResult("engaged", "neutral check passed"))
@@ -337,7 +589,10 @@ class SafetyArbiter:
         if self._state in (SafetyState.ENGAGED, SafetyState.ESTOP):
             self._pending_since_ns = None
             return
-        if self._hold_done(now) and not self._faults:
+        blocker = self._engage_blocker()
+        if blocker:
+            self._refuse(blocker, effects)
+        elif self._hold_done(now):
             self._engage(now, effects)
             self._result(EngageResult("engaged", "neutral check passed"))
         elif now - self._pending_since_ns > int(self.config.engage_timeout_s * 1e9):
@@ -346,10 +601,24 @@ class SafetyArbiter:
                 f"not neutral within {self.config.engage_timeout_s:g} s: {problem}", effects
             )
 
-    def _refuse(self, reason: str, effects: _Effects) -> EngageResult:
+    def _refuse(self, reason: str, effects: _Effects, *, auto: bool = False) -> EngageResult:
         self._pending_since_ns = None
-        log.warning("engage refused: %s", reason)
+        text = f"{'auto-engage waiting' if auto else 'engage refused'}: {reason}"
+        self._notice(text, effects)
         return self._result(EngageResult("refused", reason))
+
+    def _refuse_request(self, what: str, reason: str, effects: _Effects) -> EngageResult:
+        self._notice(f"{what} refused: {reason}", effects)
+        return EngageResult("refused", reason)
+
+    def _notice(self, text: str, effects: _Effects) -> None:
+        # Said when it changes, not per tick: the numbers in "roll at +0.33" do not count.
+        key = _NUMBER.sub("#", text)
+        if key == self._last_notice_key:
+            return
+        self._last_notice_key = key
+        log.warning("%s", text)
+        effects.notices.append(text)
 
     def _result(self, result: EngageResult) -> EngageResult:
         self.last_engage_result = result
@@ -357,40 +626,155 @@ class SafetyArbiter:
 
     def _engage(self, now: int, effects: _Effects) -> None:
         self._pending_since_ns = None
+        self._auto_engage = False
+        self._after_failsafe = False
+        self._self_disarm_note = ""
+        self._last_notice_key = ""
         self._transition(SafetyState.ENGAGED, "neutral check passed", now, effects)
+        if self._auto_arm:  # --arm / --fly: on the first engage of the run, and only then
+            self._auto_arm = False
+            if self._vehicle.link_up and not self._vehicle.armed and not self._arm_blocker():
+                self._send_arm(now, effects, auto=True)
+                self._demo_rearm = self.config.demo_loop
 
-    def _disengage(self, reason: str, now: int, effects: _Effects) -> None:
+    def _send_arm(self, now: int, effects: _Effects, *, auto: bool) -> None:
+        arm = getattr(self._actions, "arm", None)
+        if arm is None:
+            return
+        self._last_arm_ns = now
+        self._armed_since_arm = False
+        self._operator_disarm = False
+        self._self_disarm_note = ""
+        self.arms_sent += 1
+        if auto:
+            self.auto_arms_sent += 1
+        log.info("arm sent (%s)", "automatic" if auto else "operator")
+        effects.calls.append(arm)
+
+    def _end_automation(self) -> None:
+        self._auto_engage = False
+        self._auto_arm = False
+        self._demo_rearm = False
+
+    def _automation(self, now: int, effects: _Effects) -> None:
+        if (
+            self._auto_engage
+            and self._state is SafetyState.DISENGAGED
+            and self._pending_since_ns is None
+        ):
+            self._request_engage(now, effects, auto=True)
+        if (
+            self._demo_rearm
+            and self._state is SafetyState.ENGAGED
+            and self._vehicle.link_up
+            and not self._vehicle.armed
+            and self._armed_since_arm
+            and now - self._last_arm_ns >= _DEMO_REARM_AFTER_NS
+            and not self._arm_blocker()
+        ):
+            # The demo circuit landed and the built-in vehicle disarmed itself: next circuit.
+            self._send_arm(now, effects, auto=True)
+
+    def _vehicle_watch(self, now: int, effects: _Effects) -> None:
+        v = self._vehicle
+        fresh = v.link_up and v.t_heartbeat_ns > 0
+        if fresh and v.armed:
+            self._seen_armed = True
+            self._armed_since_arm = True
+        elif fresh and self._seen_armed:
+            self._seen_armed = False
+            if not self._operator_disarm and self._state is not SafetyState.ESTOP:
+                # Landed and auto-disarmed, another GCS, a vehicle-side failsafe: not ours.
+                if not self._demo_rearm:
+                    self._auto_arm = False
+                self._self_disarm_note = (
+                    f"the vehicle disarmed by itself or another ground station"
+                    f"{f' (mode {v.mode})' if v.mode else ''}"
+                )
+                log.warning("%s", self._self_disarm_note)
+            self._operator_disarm = False
+        if self._state is SafetyState.ESTOP:
+            self._estop_watch(now, effects)
+        elif (
+            self._state is SafetyState.FAILSAFE
+            and v.link_up
+            and v.t_heartbeat_ns > self._failsafe_t_ns
+            and not v.armed
+        ):
+            self._after_failsafe = True
+            self._transition(
+                SafetyState.DISENGAGED,
+                "failsafe over: the vehicle is disarmed (seen in its heartbeat)",
+                now,
+                effects,
+            )
+            self._stop(effects)
+
+    def _estop_watch(self, now: int, effects: _Effects) -> None:
+        v = self._vehicle
+        if not v.link_up:
+            if self._estop_confirm != "confirmed":
+                self._estop_confirm = "link lost"
+            return
+        if v.t_heartbeat_ns > self._estop_t_ns and not v.armed:
+            if self._estop_confirm != "confirmed":
+                log.warning("e-stop: vehicle disarmed (seen in its heartbeat)")
+            self._estop_confirm = "confirmed"
+            return
+        # Armed, or no heartbeat since the e-stop yet: keep force-disarming (also after the
+        # link came back, or when something re-armed it while latched).
+        self._estop_confirm = "pending"
+        if now - self._last_force_ns >= int(self.config.estop_repeat_s * 1e9):
+            self._force_disarm(now, effects)
+
+    def _force_disarm(self, now: int, effects: _Effects) -> None:
+        if self._actions is not None:
+            self._last_force_ns = now
+            self.force_disarms_sent += 1
+            effects.calls.append(self._actions.force_disarm)
+
+    def _disengage(self, reason: str, now: int, effects: _Effects) -> EngageResult:
         self._pending_since_ns = None
         if self._state is SafetyState.ESTOP:
             log.warning("disengage (%s) ignored: e-stop latched, reset it", reason)
-            return
+            return EngageResult("refused", "e-stop latched: nothing is sent; reset it to go on")
         if self._state is SafetyState.DISENGAGED:
-            return
+            return EngageResult("done", "not engaged")
         self._transition(SafetyState.DISENGAGED, reason, now, effects)
         self._stop(effects)
+        return EngageResult("done", "disengaged: nothing is sent")
 
     def _estop(self, source: str, now: int, effects: _Effects) -> None:
-        actions = self._actions
-        if actions is not None:  # stop first: nothing may follow the e-stop on the wire
-            effects.calls += [actions.stop_sending, actions.force_disarm, actions.park_motion]
-        self._sweep_due = True
+        self._end_automation()
         self._pending_since_ns = None
         self._neutral_since_ns = None
-        if self._state is not SafetyState.ESTOP:
-            self._transition(SafetyState.ESTOP, f"e-stop from {source}", now, effects)
-        else:
-            log.warning("e-stop from %s while latched: disarm sent again", source)
+        if self._state is SafetyState.ESTOP:
+            return  # latched: the force-disarm repeats from tick(); a burst is one e-stop
+        actions = self._actions
+        if actions is not None:  # stop first: nothing may follow the e-stop on the wire
+            effects.calls += [actions.stop_sending]
+        self._sweep_due = True
+        self._estop_t_ns = now
+        self._estop_confirm = "pending"
+        self._transition(SafetyState.ESTOP, f"e-stop from {source}", now, effects)
+        self._force_disarm(now, effects)
+        if actions is not None:
+            effects.calls.append(actions.park_motion)
 
     def _reset_estop(self, now: int, effects: _Effects) -> bool:
         if self._state is not SafetyState.ESTOP:
             return False
+        self._end_automation()
         self._neutral_since_ns = None  # a fresh neutral check, counted from now
+        self._estop_confirm = ""
         self._transition(SafetyState.DISENGAGED, "e-stop reset", now, effects)
         return True
 
     def _failsafe(self, reason: str, now: int, effects: _Effects) -> None:
         action = self.config.failsafe_action
         self._neutral_since_ns = None
+        self._end_automation()
+        self._failsafe_t_ns = now
         self._transition(SafetyState.FAILSAFE, f"{reason}: failsafe {action}", now, effects)
         actions = self._actions
         if actions is None:
@@ -449,6 +833,81 @@ class SafetyArbiter:
             return self._land_frame(frame, frame.t_frame_ns)
         return None
 
+    # ------------------------------------------------------------------ words (locked)
+    def _estop_words(self) -> str:
+        confirm = self._estop_confirm
+        if self._state is not SafetyState.ESTOP or not confirm:
+            return ""
+        if confirm == "confirmed":
+            return "vehicle disarmed (seen in its heartbeat)"
+        if confirm == "link lost":
+            return "link lost: disarm NOT confirmed"
+        return (
+            f"force-disarm sent ({self.force_disarms_sent}x): waiting for the vehicle's "
+            "heartbeat to show it disarmed"
+        )
+
+    def _next_step(self, engage_blocker: str) -> str:
+        state = self._state
+        if state is SafetyState.ESTOP:
+            if self._estop_confirm == "confirmed":
+                return "vehicle disarmed: centre the sticks, throttle to zero, then Reset E-stop"
+            if self._estop_confirm == "link lost":
+                return "link lost, disarm NOT confirmed: check the vehicle before you go near it"
+            return "keep clear: waiting for the vehicle to confirm it is disarmed"
+        if state is SafetyState.FAILSAFE:
+            fault = self._fault_text() or "control device back"
+            action = self.config.failsafe_action
+            if action == "land":
+                return f"failsafe: the vehicle is landing on its own; {fault}"
+            return f"failsafe {action}: {fault}"
+        if self._calibration:
+            return "calibrating: finish or close the calibration to fly"
+        if self._after_failsafe:
+            fault = self._fault_text()
+            if fault:
+                return f"landed and disarmed after the failsafe: {fault}, then Engage and Arm"
+            return "landed and disarmed after the failsafe: Engage, then Arm to fly again"
+        if state is SafetyState.ENGAGED:
+            if self._vehicle.link_up and not self._vehicle.armed:
+                if self._self_disarm_note:
+                    return f"{self._self_disarm_note}: Arm to fly again"
+                return "engaged, vehicle disarmed: Arm to fly"
+            if not self._vehicle.link_up:
+                return "vehicle link lost: commands may not arrive"
+            return ""
+        if engage_blocker:
+            return engage_blocker
+        if self._auto_engage:
+            return "engages by itself once the sticks are centred and the throttle at zero"
+        return "Engage to fly (sticks centred, throttle at zero)"
+
+    def _auto_arm_note(self) -> str:
+        if self._demo_rearm:
+            return (
+                "demo pilot on the built-in vehicle: re-arms after each landing for the next "
+                "circuit (only here)"
+            )
+        if self._auto_arm:
+            return "arms once, on the first engage"
+        if self.config.auto_arm:
+            return "automatic arm used or cancelled: arming again is up to you"
+        return ""
+
+    def _alarm(self) -> str:
+        if self._state is SafetyState.ESTOP:
+            return "ESTOP"
+        if self._state is SafetyState.FAILSAFE:
+            return "FAILSAFE"
+        v = self._vehicle
+        if (
+            self._vehicle_known
+            and not v.link_up
+            and (self._state is SafetyState.ENGAGED or v.armed)
+        ):
+            return "LINK LOST"
+        return ""
+
     def _transition(self, new: SafetyState, reason: str, now: int, effects: _Effects) -> None:
         old = self._state
         if old is new:
@@ -470,6 +929,9 @@ class SafetyArbiter:
     def _run(self, effects: _Effects) -> None:
         for call in effects.calls:
             call()
+        if self._on_notice is not None:
+            for text in effects.notices:
+                self._on_notice(text)
         if self._on_transition is not None:
             for entry in effects.transitions:
                 self._on_transition(entry.old, entry.new, entry.reason)
