@@ -30,7 +30,9 @@ def wait_until(predicate, timeout: float, step: float = 0.01) -> bool:
 class Cockpit:
     """A running core with a stick (Extreme 3D Pro-like) and TFRP-like pedals."""
 
-    def __init__(self, failsafe: str = "land", motion_out: str | None = None) -> None:
+    def __init__(
+        self, failsafe: str = "land", motion_out: str | None = None, **config: object
+    ) -> None:
         # Extreme 3D Pro: raw 255 on ABS_THROTTLE is throttle closed (its profile inverts it).
         self.stick = fake_stick(
             axes={
@@ -48,7 +50,7 @@ class Cockpit:
             }
         )
         self.core = CockpitCore(
-            CoreConfig(sources=[], failsafe_action=failsafe, motion_out=motion_out)
+            CoreConfig(sources=[], failsafe_action=failsafe, motion_out=motion_out, **config)
         )
         self.core.start()
         self.stick_source = EvdevSource(self.stick)
@@ -77,9 +79,10 @@ class Cockpit:
         assert wait_until(lambda: self.core.safety.state is SafetyState.ENGAGED, 3.0), (
             self.core.safety.reason
         )
-        result = self.core.arm().wait(3.0)
-        assert result.ok, result.text
-        assert wait_until(lambda: self.vehicle.armed, 2.0)
+        result = self.core.arm()
+        assert result.ok, result.reason
+        assert wait_until(lambda: self.vehicle.armed, 3.0)
+        assert wait_until(lambda: self.core.link.vehicle().armed, 3.0)  # and its heartbeat says so
 
     def close(self) -> None:
         self.stop.set()
@@ -253,3 +256,182 @@ def test_reports_read_in_one_round_go_out_as_one_frame_with_both_changes():
     finally:
         c.stop.set()
         c.core.stop()
+
+
+# ---------------------------------------------------------------- issue 12, through the engine
+def second_gcs(core: CockpitCore):
+    """Another ground station on the built-in vehicle's port (system 254)."""
+    from pymavlink import mavutil
+
+    host, port = core.sim_vehicle.address
+    gcs = mavutil.mavlink_connection(
+        f"udpout:{host}:{port}", source_system=254, source_component=190, dialect="common"
+    )
+    gcs.mav.heartbeat_send(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID: be known
+    return gcs
+
+
+def test_auto_arm_never_re_arms_after_another_ground_station_disarmed():
+    """Case 1: `--engage --arm` armed once; another GCS disarms; nothing re-arms (the old
+    supervisor re-armed every 3 s)."""
+    c = Cockpit(auto_engage=True, auto_arm=True)
+    try:
+        assert wait_until(lambda: c.core.link.vehicle().link_up, 5.0)
+        c.send(c.stick, x=512, y=512, rz=128, throttle=255)
+        c.send(c.pedals, z=512)
+        assert wait_until(lambda: c.vehicle.armed, 5.0), c.core.snapshot().control
+        gcs = second_gcs(c.core)
+        try:
+            gcs.mav.command_long_send(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)  # plain disarm
+            assert wait_until(lambda: not c.vehicle.armed, 3.0)
+        finally:
+            gcs.close()
+        assert not wait_until(lambda: c.vehicle.armed, 4.5), "re-armed by itself"
+        control = c.core.snapshot().control
+        assert control.state is SafetyState.ENGAGED
+        assert "Arm to fly again" in control.next_step
+        assert c.core.safety.arms_sent == 1
+    finally:
+        c.close()
+
+
+def test_disengage_and_estop_reset_stick_with_auto_engage():
+    """Case 2: the operator's Disengage stands; Reset E-stop neither re-engages nor re-arms."""
+    c = Cockpit(auto_engage=True, auto_arm=True)
+    try:
+        assert wait_until(lambda: c.core.link.vehicle().link_up, 5.0)
+        c.send(c.stick, x=512, y=512, rz=128, throttle=255)
+        c.send(c.pedals, z=512)
+        assert wait_until(lambda: c.vehicle.armed, 5.0)
+        c.core.disengage()
+        assert not wait_until(lambda: c.core.safety.state is SafetyState.ENGAGED, 1.5)
+        assert c.core.engage().ok
+        assert wait_until(lambda: c.core.safety.state is SafetyState.ENGAGED, 2.0)
+        c.core.estop("test")
+        assert wait_until(lambda: not c.vehicle.armed, 2.0)
+        assert c.core.reset_estop().ok
+        assert not wait_until(
+            lambda: c.core.safety.state is SafetyState.ENGAGED or c.vehicle.armed, 2.0
+        )
+        assert c.core.safety.arms_sent == 1
+    finally:
+        c.close()
+
+
+def test_no_engage_without_a_vehicle_heartbeat():
+    """Case 10: a vehicle URL where nothing answers: engaging is refused and nothing is sent."""
+    from app.core.engine import free_udp_port
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", free_udp_port()))
+        silent.settimeout(0.05)
+        core = CockpitCore(
+            CoreConfig(
+                sources=["demo"],
+                mavlink=f"udpout:127.0.0.1:{silent.getsockname()[1]}",
+                auto_engage=True,
+                auto_arm=True,
+            )
+        )
+        core.start()
+        stop = threading.Event()
+        thread = threading.Thread(target=core.run_input, args=(stop,))
+        thread.start()
+        try:
+            assert wait_until(lambda: core.snapshot().frame is not None, 3.0)
+            result = core.engage()
+            assert result.status == "refused" and "no vehicle heartbeat" in result.reason
+            datagrams = []
+            end = time.monotonic() + 1.5
+            while time.monotonic() < end:
+                try:
+                    datagrams.append(silent.recv(4096))
+                except TimeoutError:
+                    pass
+            from pymavlink.dialects.v20 import common as mav2
+
+            parser = mav2.MAVLink(None)
+            kinds = set()
+            for data in datagrams:
+                for msg in parser.parse_buffer(data) or []:
+                    kinds.add(msg.get_type())
+            assert "HEARTBEAT" in kinds  # our GCS heartbeat goes out...
+            assert "MANUAL_CONTROL" not in kinds and "COMMAND_LONG" not in kinds  # ...nothing else
+            control = core.snapshot().control
+            assert control.state is SafetyState.DISENGAGED
+            assert not control.engage_allowed and "heartbeat" in control.engage_blocker
+        finally:
+            stop.set()
+            core.wake()
+            thread.join(timeout=3)
+            core.stop()
+
+
+def test_device_loss_shows_what_is_sent_logs_the_landing_and_says_what_next(tmp_path):
+    """Case 11: after an unplug the snapshot shows the centred land frame (not roll +0.33), the
+    lost device's stale axes are gone, Arm is refused with the reason, the session log keeps
+    running through the landing, and once the vehicle disarmed the status says what next."""
+    c = Cockpit(log_dir=tmp_path)
+    try:
+        c.engage_and_arm()
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:
+            c.send(c.stick, x=680, throttle=40)  # climbing, rolling right
+            time.sleep(0.02)
+        assert c.core.snapshot().frame.roll > 0.2
+        c.stick.fail_with = OSError(19, "No such device")
+        c.send(c.stick, x=680)
+        assert wait_until(lambda: c.core.safety.state is SafetyState.FAILSAFE, 2.0)
+        snap = c.core.snapshot()
+        assert (snap.frame.roll, snap.frame.pitch, snap.frame.throttle) == (0.0, 0.0, 0.5)
+        assert c.stick_source.device_id not in snap.axes
+        assert snap.control.alarm == "FAILSAFE"
+        assert not snap.control.arm_allowed and "lost" in snap.control.arm_blocker
+        assert c.core.arm().status == "refused"
+        rows_at_loss = c.core.session_log.status().rows_written
+        # Landing in LAND mode, then the vehicle's auto-disarm: the failsafe is over.
+        assert wait_until(lambda: c.core.safety.state is SafetyState.DISENGAGED, 25.0), (
+            c.core.snapshot().control
+        )
+        control = c.core.snapshot().control
+        assert "landed and disarmed after the failsafe" in control.next_step
+        assert wait_until(lambda: c.core.session_log.status().rows_written > rows_at_loss + 50, 3)
+    finally:
+        c.close()
+    logs = sorted(tmp_path.glob("session-*.csv"))
+    text = logs[0].read_text()
+    failsafe_rows = [line for line in text.splitlines() if ",FAILSAFE," in line]
+    assert len(failsafe_rows) > 50, "the session log stopped at the unplug"
+    assert "failsafe over" in text
+
+
+def test_calibration_hold_through_the_core():
+    """Case 4: the wizard's hold is refused while armed and disengages first when not."""
+    c = Cockpit()
+    try:
+        c.engage_and_arm()
+        result = c.core.hold_for_calibration("wizard")
+        assert result.status == "refused" and "armed" in result.reason
+        assert c.core.safety.state is SafetyState.ENGAGED
+        assert c.core.disarm().ok
+        assert wait_until(lambda: not c.core.link.vehicle().armed, 3.0)
+        assert c.core.hold_for_calibration("wizard").ok
+        assert c.core.safety.state is SafetyState.DISENGAGED
+        assert c.core.engage().status == "refused"
+        assert c.core.snapshot().control.calibration_hold == "wizard"
+        c.core.release_calibration("wizard")
+        assert c.core.snapshot().control.engage_allowed
+    finally:
+        c.close()
+
+
+def test_running_is_false_once_the_input_loop_ended():
+    c = Cockpit()
+    try:
+        assert wait_until(lambda: c.core.running, 2.0)
+        c.stop.set()
+        c.core.wake()
+        c.thread.join(timeout=3)
+        assert not c.core.running
+    finally:
+        c.close()
