@@ -168,3 +168,81 @@ def test_log_then_analyze_then_replay(tmp_path):
     out, err = replay.communicate(timeout=60)
     assert replay.returncode == 0, err
     assert re.search(r"device log:.*profile .*: .*roll", out), out
+
+
+# ---------------------------------------------------------------- issue 12: signals, no vehicle
+def start_flying_bridge(*extra: str) -> tuple[subprocess.Popen, LineReader]:
+    proc = bridge("--source", "demo", "--engage", "--arm", *extra)
+    reader = LineReader(proc.stdout)
+    assert reader.wait_for(r"-> ENGAGED", 30.0), "\n".join(reader.lines)
+    return proc, reader
+
+
+@pytest.mark.parametrize("burst", [200, 20_000])
+def test_a_bouncing_estop_switch_is_one_estop_and_the_bridge_still_exits_0(burst):
+    """Case 6: a burst of SIGUSR1 (a bouncing switch wired to `kill -USR1`) is one e-stop; the
+    bridge keeps running (status lines go on), and SIGTERM still exits 0 — no deadlock, no
+    RecursionError traceback."""
+    proc, reader = start_flying_bridge()
+    try:
+        for _ in range(burst):
+            os.kill(proc.pid, signal.SIGUSR1)
+        assert reader.wait_for(r"-> ESTOP", 10.0), "\n".join(reader.lines)
+        seen = len(reader.lines)
+        # Alive after the burst: two fresh status lines.
+        assert wait_until(
+            lambda: sum(line.startswith("[") for line in reader.lines[seen:]) >= 2, 10.0
+        ), "\n".join(reader.lines)
+        assert reader.wait_for(r"ESTOP.*vehicle disarmed \(seen in its heartbeat\)", 10.0), (
+            "\n".join(reader.lines)
+        )
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15) == 0
+        err = proc.stderr.read()
+        assert "Traceback" not in err and "RecursionError" not in err, err
+        assert sum("-> ESTOP" in line for line in reader.lines) == 1, "\n".join(reader.lines)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_sigint_sigint_sigterm_in_quick_succession_exits_0():
+    proc, _reader = start_flying_bridge()
+    try:
+        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15) == 0, proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_no_vehicle_heartbeat_no_stick_datagram():
+    """Case 10: `--engage --arm` towards a port where nothing answers: nothing but our GCS
+    heartbeat goes out (the old bridge engaged and streamed throttle for 10 s), exit 3."""
+    from pymavlink.dialects.v20 import common as mav2
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.settimeout(0.1)
+        port = silent.getsockname()[1]
+        proc = bridge(
+            "--source", "demo", "--mavlink", f"udpout:127.0.0.1:{port}",
+            "--engage", "--arm", "--connect-timeout", "3",
+        )  # fmt: skip
+        kinds: set[str] = set()
+        parser = mav2.MAVLink(None)
+        while proc.poll() is None:
+            try:
+                data = silent.recv(4096)
+            except TimeoutError:
+                continue
+            kinds.update(msg.get_type() for msg in parser.parse_buffer(data) or [])
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 3, err
+    assert "HEARTBEAT" in kinds, kinds
+    assert "MANUAL_CONTROL" not in kinds and "COMMAND_LONG" not in kinds, kinds
+    assert "ENGAGED" not in out.replace("DISENGAGED", "")

@@ -2,12 +2,21 @@
 
 One status line a second. SIGUSR1 fires the e-stop (a wired switch on a headless cockpit
 computer can send it), SIGUSR2 resets it. SIGINT / SIGTERM disengage cleanly and exit 0.
+
+Signals only write to the main loop's wake pipe (`signal.set_wakeup_fd`); the Python-level
+handler is a C function that runs no bytecode. The main loop reads the pipe and acts, on the
+main thread, outside any lock. So a bouncing switch (thousands of SIGUSR1 in a few ms) cannot
+interrupt the main thread inside a lock it holds (the old handler deadlocked that way) or nest
+handlers until a RecursionError, and a burst is one e-stop.
 """
 
 from __future__ import annotations
 
 import argparse
+import operator
+import os
 import queue
+import select
 import signal
 import sys
 import threading
@@ -126,8 +135,53 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2)
+# The Python-level handler: a C function taking (signum, frame) that does nothing. Python code
+# as a handler would run between any two bytecodes of the main thread (inside a lock it holds)
+# and nest under a burst; a C function runs no bytecode, so neither can happen. The work is
+# done by the main loop, woken through the wakeup fd the C-level handler writes to.
+_NO_PYTHON_HANDLER = operator.is_
+
+
+class SignalPipe:
+    """The bridge's signals as bytes on a pipe the main loop waits on (`wait`)."""
+
+    def __init__(self) -> None:
+        self._read_fd, self._write_fd = os.pipe2(os.O_NONBLOCK | os.O_CLOEXEC)
+        # Full pipe under a burst: further bytes are dropped, which is what we want.
+        signal.set_wakeup_fd(self._write_fd, warn_on_full_buffer=False)
+        for sig in HANDLED_SIGNALS:
+            signal.signal(sig, _NO_PYTHON_HANDLER)
+
+    def wait(self, timeout_s: float) -> list[int]:
+        """Signals that arrived (each kind once, in arrival order), waiting up to timeout_s."""
+        readable, _, _ = select.select([self._read_fd], [], [], max(0.0, timeout_s))
+        if not readable:
+            return []
+        seen: dict[int, None] = {}
+        while True:
+            try:
+                data = os.read(self._read_fd, 65536)
+            except BlockingIOError:
+                break
+            if not data:
+                break
+            seen.update(dict.fromkeys(data))
+        return list(seen)
+
+    def close(self) -> None:
+        """From now on these signals are ignored: the bridge is on its way out and exits 0
+        (the interpreter's shutdown would otherwise restore the default, fatal action)."""
+        for sig in HANDLED_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+        signal.set_wakeup_fd(-1)
+        os.close(self._read_fd)
+        os.close(self._write_fd)
+
+
 def _status_line(core, started: float) -> str:
     snap = core.snapshot()
+    control = snap.control
     link = snap.link
     v = snap.vehicle
     rate = f"{link.send_rate_hz:5.0f} Hz" if link else "  -  "
@@ -151,14 +205,17 @@ def _status_line(core, started: float) -> str:
         if snap.safety_reason and (snap.safety_state is not SafetyState.ENGAGED)
         else ""
     )
+    detail = f" | {control.estop_detail}" if control.estop_detail else ""
+    if control.alarm and control.alarm not in ("ESTOP",):
+        detail += f" | {control.alarm}: {control.next_step}"
     return (
         f"[{time.monotonic() - started:6.1f}s] {snap.safety_state.value}{reason} | send {rate} "
-        f"{lat} | {sticks} | {vehicle}"
+        f"{lat} | {sticks} | {vehicle}{detail}"
     )
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.core.engine import CockpitCore, CoreConfig, CoreError
+    from app.core.engine import CoreConfig
 
     if not 0 < args.system_id < 256 or not 0 < args.component_id < 256:
         print("bridge: --system-id and --component-id must be 1..255", file=sys.stderr)
@@ -183,6 +240,16 @@ def run(args: argparse.Namespace) -> int:
         auto_engage=args.engage,
         auto_arm=args.arm,
     )
+    signals = SignalPipe()  # before the (slow) start: a SIGTERM now also exits cleanly
+    try:
+        return _run(args, config, signals)
+    finally:
+        signals.close()
+
+
+def _run(args: argparse.Namespace, config, signals: SignalPipe) -> int:
+    from app.core.engine import CockpitCore, CoreError
+
     core = CockpitCore(config)
     try:
         core.start()
@@ -192,17 +259,17 @@ def run(args: argparse.Namespace) -> int:
 
     stop = threading.Event()
 
-    def on_signal(signum, _frame):
-        if signum == signal.SIGUSR1:
-            core.estop("SIGUSR1")
-        elif signum == signal.SIGUSR2:
-            core.reset_estop()
-        else:
-            stop.set()
-            core.wake()
-
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
-        signal.signal(sig, on_signal)
+    def wait_and_handle_signals(timeout_s: float) -> None:
+        """The main thread's only wait: up to `timeout_s` for a signal, then act on it (and on
+        any other already pending) here, on the main thread, outside any lock."""
+        for signum in signals.wait(timeout_s):
+            if signum == signal.SIGUSR1:
+                core.estop("SIGUSR1")  # latched already: nothing more (a burst is one e-stop)
+            elif signum == signal.SIGUSR2:
+                core.reset_estop()
+            elif signum in (signal.SIGINT, signal.SIGTERM):
+                stop.set()
+                core.wake()
 
     # Events arrive on the input and link threads; they only queue a line. The main thread
     # prints, so a slow or paused stdout never holds up the control path.
@@ -212,6 +279,7 @@ def run(args: argparse.Namespace) -> int:
         if args.quiet:
             return
         if kind in (
+            "notice",
             "statustext",
             "command_result",
             "log_error",
@@ -234,6 +302,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         for note in core.startup_notes:
             print(f"bridge: {note}", flush=True)
+        auto_note = core.snapshot().control.auto_arm_note
+        if auto_note:
+            print(f"bridge: --arm {auto_note}", flush=True)
         for device in core.snapshot().devices:
             ident = device.info.identity
             roles = ", ".join(device.roles) or "no controls"
@@ -247,7 +318,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     exit_code = 0
     try:
-        if not _wait_for_vehicle(core, args.connect_timeout, stop):
+        if not _wait_for_vehicle(core, args.connect_timeout, stop, wait_and_handle_signals):
             if not stop.is_set():
                 print(
                     f"bridge: no heartbeat from a vehicle at {core.link_url} within "
@@ -267,7 +338,7 @@ def run(args: argparse.Namespace) -> int:
                     if not args.quiet:
                         print(_status_line(core, started), flush=True)
                     next_status += 1.0
-                stop.wait(0.05)
+                wait_and_handle_signals(0.05)
     finally:
         stop.set()
         core.wake()
@@ -284,12 +355,12 @@ def run(args: argparse.Namespace) -> int:
     return exit_code
 
 
-def _wait_for_vehicle(core, timeout_s: float, stop: threading.Event) -> bool:
+def _wait_for_vehicle(core, timeout_s: float, stop: threading.Event, wait) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not stop.is_set():
         if core.link is not None and core.link.vehicle().link_up:
             return True
-        stop.wait(0.05)
+        wait(0.05)
     return False
 
 
