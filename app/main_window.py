@@ -69,6 +69,11 @@ TOE_BRAKES = ("toe_brake_left", "toe_brake_right")
 STATUS_MESSAGE_MS = 8000
 NO_MOTION_TEXT = "No motion platform configured — set one in Connections."
 ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
+NO_CORE_STATE = "NO CONTROL CORE"
+# A core just started has no input loop for a moment: not "dead" within this grace.
+CORE_START_GRACE_S = 2.0
+ESTOP_SENT_TEXT = "E-STOP sent: waiting for the vehicle to confirm disarm"
+BLANK = "—"
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,6 +106,20 @@ def _command_text(payload: object) -> str:
         name, result = payload
         return f"{name}: {getattr(result, 'text', result)}"
     return str(getattr(payload, "text", payload))
+
+
+def _connection_error(url: str) -> str:
+    """What is wrong with a MAVLink URL, in words ("" = fine or empty: the built-in vehicle)."""
+    if not url or not url.strip():
+        return ""
+    from app.core import link
+
+    check = getattr(link, "validate_connection", None) or link.parse_connection
+    try:
+        check(url.strip())
+    except ValueError as exc:
+        return str(exc)
+    return ""
 
 
 def _default_core_factory(config: Any) -> Any:
@@ -139,6 +158,10 @@ class MainWindow(QMainWindow):
         self._engage_note = ""
         self._engage_note_until = 0.0
         self._last_state = ""
+        self._core_started_at = 0.0
+        self._estop_pending_note = False
+        self._control_key: tuple = ()
+        self._blanked = False
         self.playback: Any | None = None  # app.widgets.playback.LogPlayback when a log is open
         self.refresh_count = 0
 
@@ -343,6 +366,9 @@ class MainWindow(QMainWindow):
             auto_engage=self._fly,
             auto_arm=self._fly,
         )
+        # --fly / the demo button: one-shot, for this core only (the authority arms once, on
+        # its first engage). A later reconnect or rescan does not fly by itself again.
+        self._fly = False
         core, ran, failures = self._start_first_that_works(config)
         errors = list(dict.fromkeys(str(exc) for _cfg, exc in failures))
         self._startup_error = " ".join(errors)
@@ -372,6 +398,7 @@ class MainWindow(QMainWindow):
         if dropped:
             self._startup_error += f" Flying {' and '.join(dropped)}."
         self.core = core
+        self._core_started_at = time.monotonic()
         core.add_listener(self._events)
         self._show_startup_error(self._startup_error)
         self._show_motion_page(core.snapshot().motion is not None)
@@ -460,23 +487,37 @@ class MainWindow(QMainWindow):
 
     def rescan(self) -> None:
         self._sources = tuple(self.settings.sources) or ("evdev",)
-        self._fly = self.options.fly  # the demo's automatic engage never carries over to devices
+        self._fly = False  # --fly and the demo's automatic engage never carry over to devices
         self.start_core()
 
     def apply_connection(self, settings: GuiSettings) -> None:
+        """Connect with the new settings; they are saved only once the new connection came
+        up. A bad URL is refused before the running connection is touched; a connection that
+        fails to start brings the previous one back, and the reason is shown."""
+        url_error = _connection_error(settings.mavlink)
+        if url_error:
+            self.connections.set_status(f"not applied: {url_error}")
+            self.statusBar().showMessage(f"connection not applied: {url_error}", STATUS_MESSAGE_MS)
+            return
+        previous = (self.settings, self.options)
         self.settings = settings
         self.options = replace(self.options, mavlink=None, motion_out=None, motion_config=None)
+        if not self.start_core() or self.core is None:
+            error = self._startup_error or self.startup_label.text()
+            self.settings, self.options = previous
+            restored = self.start_core()
+            back = "; back on the previous connection" if restored else ""
+            self.connections.set_status(f"not applied, not saved: {error}{back}")
+            if restored:
+                self._show_startup_error(f"New connection failed: {error}{back}.")
+            return
         self._save_settings()
-        self.start_core()
-        if self.core is not None:
-            status = f"connected: {self.core.link_url or 'built-in vehicle'}"
-            if self.core.motion is not None:
-                status += f"; motion output to {self.core.config.motion_out}"
-            if self._startup_error:
-                status += f". {self._startup_error}"
-            self.connections.set_status(status)
-        else:
-            self.connections.set_status(self.startup_label.text())
+        status = f"connected: {self.core.link_url or 'built-in vehicle'} (saved)"
+        if self.core.motion is not None:
+            status += f"; motion output to {self.core.config.motion_out}"
+        if self._startup_error:
+            status += f". {self._startup_error}"
+        self.connections.set_status(status)
 
     def _save_settings(self) -> None:
         try:
@@ -486,14 +527,22 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ operator commands
     def estop(self) -> None:
-        if self.core is not None:
-            self.core.estop("gui")
-        self.statusBar().showMessage(
-            "E-STOP: commands stopped, vehicle disarmed", STATUS_MESSAGE_MS
-        )
+        core = self.core
+        if core is None or not self._core_alive(core):
+            # Nothing was sent: say so instead of claiming an effect.
+            self.statusBar().showMessage(
+                "E-STOP: NO CONTROL CORE, nothing was sent. Disarm the vehicle another way!",
+                STATUS_MESSAGE_MS,
+            )
+            return
+        core.estop("gui")
+        # Only the vehicle's heartbeat confirms the disarm; refresh() says when it does.
+        self._estop_pending_note = True
+        self.statusBar().showMessage(ESTOP_SENT_TEXT)
 
     def engage(self) -> None:
-        if self.core is None:
+        if self.core is None or not self._core_alive(self.core):
+            self.statusBar().showMessage("engage: NO CONTROL CORE", STATUS_MESSAGE_MS)
             return
         result = self.core.engage()
         status = getattr(result, "status", "")
@@ -526,8 +575,14 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(f"logging to {path}", STATUS_MESSAGE_MS)
 
     def _command(self, name: str) -> None:
-        if self.core is not None:
-            getattr(self.core, name)()
+        if self.core is None:
+            self.statusBar().showMessage(f"{name}: NO CONTROL CORE", STATUS_MESSAGE_MS)
+            return
+        result = getattr(self.core, name)()
+        # The authority's refusals (arm with a device lost, no heartbeat...) are shown.
+        if getattr(result, "status", "") == "refused":
+            what = name.replace("_", " ")
+            self.statusBar().showMessage(f"{what} refused: {result.reason}", STATUS_MESSAGE_MS)
 
     def _on_core_event(self, kind: str, payload: object) -> None:
         if kind == "statustext":
@@ -554,10 +609,20 @@ class MainWindow(QMainWindow):
     def open_calibration(self, device_id: str) -> None:
         from app.widgets.calibration_wizard import CalibrationWizard
 
-        if self.core is None:
+        core = self.core
+        if core is None:
             return
-        wizard = CalibrationWizard(self.core, device_id, parent=self)
+        # Calibration holds the controls: the authority disengages first, or refuses while
+        # the vehicle is armed, and the pilot sees why.
+        hold = core.hold_for_calibration("wizard")
+        if not hold.ok:
+            self.statusBar().showMessage(f"calibration refused: {hold.reason}", STATUS_MESSAGE_MS)
+            self._engage_note = f"calibration refused: {hold.reason}"
+            self._engage_note_until = time.monotonic() + ENGAGE_NOTE_S
+            return
+        wizard = CalibrationWizard(core, device_id, parent=self)
         wizard.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        wizard.finished.connect(lambda _result: core.release_calibration("wizard"))
         wizard.profile_saved.connect(
             lambda path: self.statusBar().showMessage(f"profile saved: {path}", STATUS_MESSAGE_MS)
         )
@@ -606,9 +671,12 @@ class MainWindow(QMainWindow):
         if self.playback is not None:
             self._refresh_playback()
         core = self.core
-        if core is None:
+        if core is None or not self._core_alive(core):
+            if self.playback is None or core is not None:
+                self._show_no_core(core)
             return
         snap = core.snapshot()
+        self._blanked = False
         if self.playback is None:
             self._refresh_controls(snap)
         self._refresh_devices(snap.devices)
@@ -619,8 +687,17 @@ class MainWindow(QMainWindow):
                 self._engage_note = ""
         if self._engage_note and time.monotonic() > self._engage_note_until:
             self._engage_note = ""
+        control = getattr(snap, "control", None)
         reason = self._engage_note or snap.safety_reason
+        if control is not None and not self._engage_note:
+            reason = " — ".join(
+                part
+                for part in (snap.safety_reason, control.estop_detail, control.next_step)
+                if part
+            )
         self.banner.set_state(state, reason, armed=snap.vehicle.armed)
+        if control is not None:
+            self._show_control(control)
         self.vehicle.set_vehicle(snap.vehicle)
         stats = snap.link
         if stats is not None:
@@ -650,6 +727,66 @@ class MainWindow(QMainWindow):
                 self.motion_panel.update_snapshot(snap.motion)
         if self.refresh_count % PLOT_DIVIDER == 1:
             self.tuning.refresh(snap)
+
+    # ------------------------------------------------------------------ the authority's view
+    def _core_alive(self, core: Any) -> bool:
+        """A core whose input loop runs (or one just started, still bringing it up)."""
+        running = getattr(core, "running", True)
+        return bool(running) or time.monotonic() - self._core_started_at < CORE_START_GRACE_S
+
+    def _show_control(self, control: Any) -> None:
+        """Engage / Arm enabled only when the authority would take them, the blocker as the
+        tooltip; the e-stop's status message says what the vehicle confirmed."""
+        key = (
+            control.state,
+            control.engage_allowed,
+            control.engage_blocker,
+            control.arm_allowed,
+            control.arm_blocker,
+            control.armed,
+        )
+        if key != self._control_key:
+            self._control_key = key
+            banner = self.banner
+            can_engage = control.engage_allowed and control.state.value == "DISENGAGED"
+            banner.engage_button.setEnabled(can_engage)
+            banner.engage_button.setToolTip(control.engage_blocker or "Engage (neutral check)")
+            banner.arm_button.setEnabled(control.arm_allowed)
+            banner.arm_button.setToolTip(control.arm_blocker or "Arm the vehicle")
+        if self._estop_pending_note and control.estop_detail.startswith(
+            ("vehicle disarmed", "link lost")
+        ):
+            self._estop_pending_note = False
+            self.statusBar().showMessage(f"E-STOP: {control.estop_detail}", STATUS_MESSAGE_MS)
+
+    def _show_no_core(self, core: Any) -> None:
+        """No core, or a dead one: say so, blank every readout, disable what needs a core."""
+        why = (
+            "the cockpit could not start — see the message above; fix it in Connections"
+            if core is None
+            else "the control core stopped — press Look again or Apply in Connections"
+        )
+        self.banner.set_state(NO_CORE_STATE, f"Nothing is sent: {why}", armed=None)
+        for button in (self.banner.arm_button, self.banner.disarm_button):
+            if button.isEnabled():
+                button.setEnabled(False)
+        self._control_key = ()
+        if self._blanked:
+            return
+        self._blanked = True
+        for bar in self.bars.values():
+            bar.set_value(0.0)
+            bar.set_present(False)
+        self._present_roles = frozenset()
+        self.stick.set_position(0.0, 0.0)
+        self.pedals.set_values(0.0)
+        self.devices.set_rows([])
+        self._devices_key = ()
+        self.devices.set_empty_text(f"No control core: {why}.")
+        for panel in (self.vehicle, self.link):
+            for label in getattr(panel, "values", {}).values():
+                setter = getattr(label, "set_text", None) or label.setText
+                setter(BLANK)
 
     def _refresh_controls(self, snap: Any) -> None:
         frame = snap.frame

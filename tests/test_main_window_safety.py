@@ -1,0 +1,135 @@
+"""The window shows the safety authority's truth (issue 12): no core or a dead core is said and
+blanked, E-STOP claims only what the vehicle confirmed, the wizard holds the controls, a failed
+reconnect is neither saved nor silent, Arm/Engage say why they are disabled, --fly is one-shot."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.core.types import SafetyState
+from app.main_window import ESTOP_SENT_TEXT, NO_CORE_STATE, MainWindow, StartOptions
+from app.settings import GuiSettings, load_settings
+
+
+@pytest.fixture
+def window(qtbot, tmp_path):
+    windows = []
+
+    def make(options: StartOptions, settings: GuiSettings | None = None) -> MainWindow:
+        w = MainWindow(settings or GuiSettings(), options, settings_file=tmp_path / "s.json")
+        qtbot.addWidget(w)
+        w.show()
+        assert w.start_core(), w.startup_label.text()
+        windows.append(w)
+        return w
+
+    yield make
+    for w in windows:
+        w.stop_core()
+
+
+def status_text(w: MainWindow) -> str:
+    return w.statusBar().currentMessage()
+
+
+def arm_and_wait(w: MainWindow, qtbot) -> None:
+    core = w.core
+    qtbot.waitUntil(lambda: core.snapshot().vehicle.link_up, timeout=5000)
+    assert core.arm().ok
+    qtbot.waitUntil(lambda: core.snapshot().control.armed, timeout=5000)
+
+
+def test_estop_says_sent_until_the_heartbeat_confirms_the_disarm(window, qtbot):
+    w = window(StartOptions(sources=()))
+    arm_and_wait(w, qtbot)
+    w.banner.estop_button.click()
+    assert status_text(w) == ESTOP_SENT_TEXT  # not "vehicle disarmed" before it is seen
+    qtbot.waitUntil(
+        lambda: status_text(w) == "E-STOP: vehicle disarmed (seen in its heartbeat)", timeout=5000
+    )
+    assert "vehicle disarmed (seen in its heartbeat)" in w.banner.reason()
+    # Latched: Arm is disabled and says why.
+    assert not w.banner.arm_button.isEnabled()
+    assert "reset the e-stop" in w.banner.arm_button.toolTip()
+
+
+def test_dead_core_shows_no_control_core_and_blanks_every_readout(window, qtbot):
+    w = window(StartOptions(sources=()))
+    qtbot.waitUntil(lambda: w.vehicle.text_of("link").startswith("up"), timeout=5000)
+    assert w.input_thread.stop()  # the input loop ends: the core no longer controls anything
+    w._core_started_at -= 60  # past the start-up grace
+    qtbot.waitUntil(lambda: w.banner.state() == NO_CORE_STATE, timeout=3000)
+    assert w.vehicle.text_of("link") == "—" and w.vehicle.text_of("armed") == "—"
+    assert w.link.text_of("send rate") == "—"
+    assert not w.banner.engage_button.isEnabled() and not w.banner.arm_button.isEnabled()
+    w.banner.estop_button.click()
+    assert "nothing was sent" in status_text(w)
+
+
+def test_startup_failure_is_no_control_core(qtbot, tmp_path):
+    settings = GuiSettings(mavlink="/nonexistent/ttyUSB9,57600")
+    w = MainWindow(settings, StartOptions(sources=()), settings_file=tmp_path / "s.json")
+    qtbot.addWidget(w)
+    assert not w.start_core()
+    w.refresh()
+    assert w.banner.state() == NO_CORE_STATE
+    w.banner.estop_button.click()
+    assert "nothing was sent" in status_text(w)
+
+
+@pytest.mark.parametrize(
+    "url, words",
+    [("udpin:999.1.1.1:99999", "udpin"), ("/nonexistent/ttyUSB9,57600", "ttyUSB9")],
+)
+def test_failed_reconnect_is_not_saved_and_says_why(window, qtbot, tmp_path, url, words):
+    """Case 5: a bad URL (refused before the running link is touched) or one that fails to
+    start (the previous connection comes back) is shown and never saved."""
+    w = window(StartOptions(sources=()))
+    before = w.core
+    w.connections.url.setText(url)
+    w.connections.apply_button.click()
+    assert w.core is not None and w.core.link_url != url
+    assert w.settings.mavlink != url
+    saved = tmp_path / "s.json"
+    assert not saved.exists() or load_settings(saved)[0].mavlink != url
+    shown = w.connections.status.text()
+    assert "not applied" in shown and words in shown, shown
+    if url.startswith("udpin"):
+        assert w.core is before  # refused up front: the running connection was never touched
+    qtbot.waitUntil(lambda: w.core.snapshot().vehicle.link_up, timeout=5000)
+
+
+def test_wizard_refused_while_armed_and_holds_the_controls_otherwise(window, qtbot):
+    """Case 4: the wizard never flies the drone."""
+    w = window(StartOptions(sources=("demo",)))
+    core = w.core
+    qtbot.waitUntil(lambda: len(core.snapshot().devices) == 3, timeout=5000)
+    device_id = core.snapshot().devices[0].device_id
+    arm_and_wait(w, qtbot)
+    w.open_calibration(device_id)
+    assert "calibration refused" in status_text(w) and "armed" in status_text(w)
+    assert getattr(w, "wizard", None) is None
+    core.disarm()
+    qtbot.waitUntil(lambda: not core.snapshot().control.armed, timeout=5000)
+    w.open_calibration(device_id)
+    assert w.wizard is not None
+    control = core.snapshot().control
+    assert control.calibration_hold == "wizard"
+    assert core.engage().status == "refused"
+    qtbot.waitUntil(lambda: not w.banner.engage_button.isEnabled(), timeout=2000)
+    assert "calibration" in w.banner.engage_button.toolTip()
+    w.wizard.reject()
+    qtbot.waitUntil(lambda: core.snapshot().control.calibration_hold == "", timeout=2000)
+    assert core.snapshot().safety_state is SafetyState.DISENGAGED
+
+
+def test_fly_is_one_shot_disengage_stands(window, qtbot):
+    """Case 2 in the GUI: with --fly the demo engages once; Disengage stands."""
+    w = window(StartOptions(sources=("demo",), fly=True))
+    core = w.core
+    qtbot.waitUntil(lambda: core.snapshot().safety_state is SafetyState.ENGAGED, timeout=10000)
+    qtbot.waitUntil(lambda: w.banner.disengage_button.isEnabled(), timeout=2000)
+    w.banner.disengage_button.click()
+    qtbot.wait(1500)
+    assert core.snapshot().safety_state is SafetyState.DISENGAGED
+    assert core.safety.arms_sent == 1
