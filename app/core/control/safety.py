@@ -403,7 +403,7 @@ class SafetyArbiter:
                 "the vehicle is armed: land and disarm it before calibrating",
                 effects,
             )
-        if self._state is SafetyState.ESTOP and self._estop_confirm == "pending":
+        if self._state is SafetyState.ESTOP and self._estop_now() == "pending":
             return self._refuse_request(
                 "calibration", "e-stop: waiting for the vehicle to confirm disarm", effects
             )
@@ -480,6 +480,9 @@ class SafetyArbiter:
         self._vehicle = vehicle
         if vehicle.link_up:
             self._vehicle_known = True
+            if self._state is SafetyState.ESTOP:
+                # Every heartbeat counts: armed again after a confirmed disarm is unconfirmed.
+                self._estop_confirm = self._estop_now()
 
     def _frame_action(self, name: str, now: int, effects: _Effects) -> None:
         if name not in _CONTROL_ACTIONS:
@@ -710,21 +713,26 @@ class SafetyArbiter:
             )
             self._stop(effects)
 
-    def _estop_watch(self, now: int, effects: _Effects) -> None:
+    def _estop_now(self) -> str:
+        """The e-stop's confirmation from the vehicle as it is now: "confirmed" only from a
+        heartbeat since the e-stop that says disarmed; a link lost after that stays confirmed."""
         v = self._vehicle
         if not v.link_up:
-            if self._estop_confirm != "confirmed":
-                self._estop_confirm = "link lost"
-            return
+            return "confirmed" if self._estop_confirm == "confirmed" else "link lost"
         if v.t_heartbeat_ns > self._estop_t_ns and not v.armed:
-            if self._estop_confirm != "confirmed":
-                log.warning("e-stop: vehicle disarmed (seen in its heartbeat)")
-            self._estop_confirm = "confirmed"
-            return
+            return "confirmed"
+        return "pending"
+
+    def _estop_watch(self, now: int, effects: _Effects) -> None:
+        confirm = self._estop_now()
+        if confirm == "confirmed" and self._estop_confirm != "confirmed":
+            log.warning("e-stop: vehicle disarmed (seen in its heartbeat)")
+        self._estop_confirm = confirm
         # Armed, or no heartbeat since the e-stop yet: keep force-disarming (also after the
         # link came back, or when something re-armed it while latched).
-        self._estop_confirm = "pending"
-        if now - self._last_force_ns >= int(self.config.estop_repeat_s * 1e9):
+        if confirm == "pending" and now - self._last_force_ns >= int(
+            self.config.estop_repeat_s * 1e9
+        ):
             self._force_disarm(now, effects)
 
     def _force_disarm(self, now: int, effects: _Effects) -> None:
@@ -835,9 +843,9 @@ class SafetyArbiter:
 
     # ------------------------------------------------------------------ words (locked)
     def _estop_words(self) -> str:
-        confirm = self._estop_confirm
-        if self._state is not SafetyState.ESTOP or not confirm:
+        if self._state is not SafetyState.ESTOP:
             return ""
+        confirm = self._estop_now()
         if confirm == "confirmed":
             return "vehicle disarmed (seen in its heartbeat)"
         if confirm == "link lost":
@@ -850,9 +858,10 @@ class SafetyArbiter:
     def _next_step(self, engage_blocker: str) -> str:
         state = self._state
         if state is SafetyState.ESTOP:
-            if self._estop_confirm == "confirmed":
+            confirm = self._estop_now()
+            if confirm == "confirmed":
                 return "vehicle disarmed: centre the sticks, throttle to zero, then Reset E-stop"
-            if self._estop_confirm == "link lost":
+            if confirm == "link lost":
                 return "link lost, disarm NOT confirmed: check the vehicle before you go near it"
             return "keep clear: waiting for the vehicle to confirm it is disarmed"
         if state is SafetyState.FAILSAFE:
