@@ -435,3 +435,90 @@ def test_running_is_false_once_the_input_loop_ended():
         assert not c.core.running
     finally:
         c.close()
+
+
+class ScriptedVehicle:
+    """A MAVLink vehicle on loopback that says it is armed until told otherwise, counts our
+    force-disarms (21196) and answers the first with an ACCEPTED ack addressed to another GCS
+    (255/230), as a MAVLink router forwards it to everyone."""
+
+    def __init__(self) -> None:
+        from pymavlink.dialects.v20 import common as mav2
+
+        self.mav2 = mav2
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.02)
+        self.port = self.sock.getsockname()[1]
+        self.mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.armed = True
+        self.force_disarms = 0
+        self.peer = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _send(self, msg) -> None:
+        if self.peer is not None:
+            self.sock.sendto(msg.pack(self.mav), self.peer)
+
+    def _run(self) -> None:
+        mav2 = self.mav2
+        parser = mav2.MAVLink(None)
+        next_hb = 0.0
+        while not self._stop.is_set():
+            if time.monotonic() >= next_hb:
+                next_hb = time.monotonic() + 0.1
+                base = mav2.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+                base |= mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                self._send(
+                    self.mav.heartbeat_encode(
+                        mav2.MAV_TYPE_QUADROTOR, mav2.MAV_AUTOPILOT_PX4, base, 0, 4
+                    )
+                )
+            try:
+                data, self.peer = self.sock.recvfrom(4096)
+            except TimeoutError:
+                continue
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "COMMAND_LONG" and msg.command == 400 and msg.param2 == 21196:
+                    self.force_disarms += 1
+                    if self.force_disarms == 1:  # lost on its way; the router's ack is not ours
+                        ack = self.mav.command_ack_encode(400, 0, 0, 0, 255, 230)
+                        self._send(ack)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.sock.close()
+
+
+def test_estop_force_disarm_goes_on_until_the_heartbeat_shows_disarmed():
+    """Case 3 (the authority's part): an ACCEPTED ack for another GCS does not end the e-stop;
+    force-disarm repeats (~10 Hz) until the vehicle's own heartbeat says disarmed."""
+    vehicle = ScriptedVehicle()
+    core = CockpitCore(CoreConfig(sources=[], mavlink=f"udpout:127.0.0.1:{vehicle.port}"))
+    core.start()
+    stop = threading.Event()
+    thread = threading.Thread(target=core.run_input, args=(stop,))
+    thread.start()
+    try:
+        assert wait_until(lambda: core.snapshot().control.armed, 5.0)
+        core.estop("test")
+        assert wait_until(lambda: vehicle.force_disarms >= 8, 3.0), vehicle.force_disarms
+        control = core.snapshot().control
+        assert control.state is SafetyState.ESTOP
+        assert control.estop_detail.startswith("force-disarm sent"), control.estop_detail
+        vehicle.armed = False
+        assert wait_until(
+            lambda: core.snapshot().control.estop_detail.startswith("vehicle disarmed"), 3.0
+        )
+        settled = vehicle.force_disarms
+        time.sleep(0.5)  # no more force-disarms once the disarm is seen: nothing to wait for
+        assert vehicle.force_disarms <= settled + 1
+    finally:
+        stop.set()
+        core.wake()
+        thread.join(timeout=3)
+        core.stop()
+        vehicle.close()
