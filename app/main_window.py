@@ -737,21 +737,17 @@ class MainWindow(QMainWindow):
     def _show_control(self, control: Any) -> None:
         """Engage / Arm enabled only when the authority would take them, the blocker as the
         tooltip; the e-stop's status message says what the vehicle confirmed."""
-        key = (
-            control.state,
-            control.engage_allowed,
-            control.engage_blocker,
-            control.arm_allowed,
-            control.arm_blocker,
-            control.armed,
-        )
+        # Every refresh: the banner's own set_state() may have re-enabled them meanwhile.
+        banner = self.banner
+        can_engage = control.engage_allowed and control.state.value == "DISENGAGED"
+        if banner.engage_button.isEnabled() != can_engage:
+            banner.engage_button.setEnabled(can_engage)
+        if banner.arm_button.isEnabled() != control.arm_allowed:
+            banner.arm_button.setEnabled(control.arm_allowed)
+        key = (control.engage_blocker, control.arm_blocker)
         if key != self._control_key:
             self._control_key = key
-            banner = self.banner
-            can_engage = control.engage_allowed and control.state.value == "DISENGAGED"
-            banner.engage_button.setEnabled(can_engage)
             banner.engage_button.setToolTip(control.engage_blocker or "Engage (neutral check)")
-            banner.arm_button.setEnabled(control.arm_allowed)
             banner.arm_button.setToolTip(control.arm_blocker or "Arm the vehicle")
         if self._estop_pending_note and control.estop_detail.startswith(
             ("vehicle disarmed", "link lost")

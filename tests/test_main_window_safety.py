@@ -133,3 +133,21 @@ def test_fly_is_one_shot_disengage_stands(window, qtbot):
     qtbot.wait(1500)
     assert core.snapshot().safety_state is SafetyState.DISENGAGED
     assert core.safety.arms_sent == 1
+
+
+def test_arm_and_engage_disabled_with_the_reason_while_a_device_is_lost(window, qtbot):
+    """Case 11 in the GUI: Arm is not clickable with the stick lost; the tooltip says why."""
+    w = window(StartOptions(sources=("demo",)))
+    core = w.core
+    qtbot.waitUntil(lambda: len(core.snapshot().devices) == 3, timeout=5000)
+    qtbot.waitUntil(lambda: w.banner.arm_button.isEnabled(), timeout=5000)
+    core.safety.device_lost("demo:stick", "stick")
+    qtbot.waitUntil(lambda: not w.banner.arm_button.isEnabled(), timeout=2000)
+    assert w.banner.arm_button.toolTip() == "stick lost, reconnect it"
+    assert not w.banner.engage_button.isEnabled()
+    assert w.banner.engage_button.toolTip() == "stick lost, reconnect it"
+    for _ in range(5):  # stays so: the banner's own refresh does not re-enable it
+        qtbot.wait(50)
+        assert not w.banner.arm_button.isEnabled()
+    core.safety.device_fresh("demo:stick")
+    qtbot.waitUntil(lambda: w.banner.arm_button.isEnabled(), timeout=2000)
