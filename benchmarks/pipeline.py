@@ -226,7 +226,8 @@ def safety_and_send(n: int) -> dict[str, Any]:
         f"udpout:127.0.0.1:{port}", policy=SendPolicy(rate_cap_hz=1e7, keepalive_hz=0.0)
     )
     link.start()
-    safety = SafetyArbiter(SafetyConfig(hold_s=0.0), NoActions())
+    # No vehicle here to send a heartbeat: this measures the arbiter + link send path only.
+    safety = SafetyArbiter(SafetyConfig(hold_s=0.0, require_vehicle=False), NoActions())
     frames = [
         ControlFrame(((i % 200) - 100) / 1000.0, 0.0, 0.0, 0.0, 0, time.monotonic_ns(), i + 1)
         for i in range(n)
