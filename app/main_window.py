@@ -589,10 +589,16 @@ class MainWindow(QMainWindow):
             text = getattr(payload, "text", str(payload))
             self.statusBar().showMessage(f"vehicle: {text}", STATUS_MESSAGE_MS)
         elif kind == "command_result":
+            if isinstance(payload, tuple) and payload and payload[0] == "force_disarm":
+                return  # an ack is no proof (any GCS's, or spoofed): the heartbeat says it
             self.statusBar().showMessage(_command_text(payload), STATUS_MESSAGE_MS)
         elif kind == "log_error":
             self.statusBar().showMessage(f"session log: {payload}", STATUS_MESSAGE_MS)
+        elif kind == "notice":  # the authority's refusals, said when they change
+            self.statusBar().showMessage(str(payload), STATUS_MESSAGE_MS)
         elif kind == "transition" and isinstance(payload, tuple) and len(payload) == 3:
+            if self._estop_pending_note:
+                return  # "E-STOP sent: waiting for the vehicle..." stays until it confirms
             old, new, reason = payload
             self.statusBar().showMessage(
                 f"{getattr(old, 'value', old)} → {getattr(new, 'value', new)}: {reason}",

@@ -897,6 +897,11 @@ class SafetyArbiter:
                 "demo pilot on the built-in vehicle: re-arms after each landing for the next "
                 "circuit (only here)"
             )
+        if self._auto_arm and self.config.demo_loop:
+            return (
+                "arms on the first engage; the demo pilot on the built-in vehicle then re-arms "
+                "after each landing for the next circuit (only here)"
+            )
         if self._auto_arm:
             return "arms once, on the first engage"
         if self.config.auto_arm:
