@@ -384,6 +384,8 @@ class MainWindow(QMainWindow):
             if motion_out:
                 self._motion_note = "Motion output not running: the cockpit could not start."
             self._show_startup_error(f"Cannot start: {self._startup_error}")
+            self.timer.start()  # the refresh shows NO CONTROL CORE, never a stale state
+            self.refresh()
             return False
         dropped = []
         if motion_out and ran.motion_out is None:

@@ -71,8 +71,8 @@ def test_startup_failure_is_no_control_core(qtbot, tmp_path):
     w = MainWindow(settings, StartOptions(sources=()), settings_file=tmp_path / "s.json")
     qtbot.addWidget(w)
     assert not w.start_core()
-    w.refresh()
     assert w.banner.state() == NO_CORE_STATE
+    assert w.timer.isActive()
     w.banner.estop_button.click()
     assert "nothing was sent" in status_text(w)
 
