@@ -208,11 +208,13 @@ def test_a_bouncing_estop_switch_is_one_estop_and_the_bridge_still_exits_0(burst
 
 
 def test_sigint_sigint_sigterm_in_quick_succession_exits_0():
+    """Case 6: an impatient operator's Ctrl-C, Ctrl-C, then SIGTERM within 0.1 s — the last one
+    may land while the bridge is already shutting down — still exit 0 (the old one: -15)."""
     proc, _reader = start_flying_bridge()
     try:
-        proc.send_signal(signal.SIGINT)
-        proc.send_signal(signal.SIGINT)
-        proc.send_signal(signal.SIGTERM)
+        for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM):
+            proc.send_signal(sig)
+            time.sleep(0.045)  # the spacing under test, not a synchronisation
         assert proc.wait(timeout=15) == 0, proc.stderr.read()
     finally:
         if proc.poll() is None:
