@@ -770,7 +770,10 @@ class MainWindow(QMainWindow):
             if core is None
             else "the control core stopped — press Look again or Apply in Connections"
         )
-        self.banner.set_state(NO_CORE_STATE, f"Nothing is sent: {why}", armed=None)
+        if core is not None and not self._blanked:
+            # Its input loop is gone but its link may still repeat the last sticks: stop them.
+            core.safety.disengage("input loop stopped")
+        self.banner.set_state(NO_CORE_STATE, f"No stick commands are sent: {why}", armed=None)
         for button in (self.banner.arm_button, self.banner.disarm_button):
             if button.isEnabled():
                 button.setEnabled(False)

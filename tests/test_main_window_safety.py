@@ -54,11 +54,19 @@ def test_estop_says_sent_until_the_heartbeat_confirms_the_disarm(window, qtbot):
 
 
 def test_dead_core_shows_no_control_core_and_blanks_every_readout(window, qtbot):
-    w = window(StartOptions(sources=()))
+    w = window(StartOptions(sources=("demo",), fly=True))
+    core = w.core
+    qtbot.waitUntil(lambda: core.snapshot().safety_state is SafetyState.ENGAGED, timeout=10000)
     qtbot.waitUntil(lambda: w.vehicle.text_of("link").startswith("up"), timeout=5000)
     assert w.input_thread.stop()  # the input loop ends: the core no longer controls anything
     w._core_started_at -= 60  # past the start-up grace
     qtbot.waitUntil(lambda: w.banner.state() == NO_CORE_STATE, timeout=3000)
+    # Its link would go on repeating the last sticks (keepalive): the window stops them.
+    assert core.safety.state is SafetyState.DISENGAGED
+    qtbot.wait(100)  # anything in flight on loopback lands
+    received = core.sim_vehicle.counters.manual_control
+    qtbot.wait(300)
+    assert core.sim_vehicle.counters.manual_control == received
     assert w.vehicle.text_of("link") == "—" and w.vehicle.text_of("armed") == "—"
     assert w.link.text_of("send rate") == "—"
     assert not w.banner.engage_button.isEnabled() and not w.banner.arm_button.isEnabled()
