@@ -648,6 +648,7 @@ class SafetyArbiter:
         self._armed_since_arm = False
         self._operator_disarm = False
         self._self_disarm_note = ""
+        self._last_notice_key = ""
         self.arms_sent += 1
         if auto:
             self.auto_arms_sent += 1
@@ -694,7 +695,7 @@ class SafetyArbiter:
                     f"the vehicle disarmed by itself or another ground station"
                     f"{f' (mode {v.mode})' if v.mode else ''}"
                 )
-                log.warning("%s", self._self_disarm_note)
+                self._notice(f"{self._self_disarm_note}: Arm to fly again", effects)
             self._operator_disarm = False
         if self._state is SafetyState.ESTOP:
             self._estop_watch(now, effects)
