@@ -522,3 +522,23 @@ def test_estop_force_disarm_goes_on_until_the_heartbeat_shows_disarmed():
         thread.join(timeout=3)
         core.stop()
         vehicle.close()
+
+
+def test_session_log_keeps_running_through_an_estop(tmp_path):
+    """Case 11's log part for the e-stop: nothing moves on the sticks, yet the log keeps rows
+    (ESTOP state and the vehicle) until the operator stops logging."""
+    c = Cockpit(log_dir=tmp_path)
+    try:
+        c.engage_and_arm()
+        c.core.estop("test")
+        status = c.core.session_log.status
+        at_estop = status().rows_written
+        assert wait_until(lambda: status().rows_written > at_estop + 25, 5.0)
+        c.core.stop_log()
+        stopped = status().rows_written
+        time.sleep(0.2)  # the operator stopped it: no more rows
+        assert status().rows_written == stopped
+    finally:
+        c.close()
+    text = sorted(tmp_path.glob("session-*.csv"))[0].read_text()
+    assert sum(",ESTOP," in line for line in text.splitlines()) > 25
