@@ -1,0 +1,166 @@
+"""Telemetry: what each vehicle message changes in the `VehicleState` snapshot, STATUSTEXT
+decoding and wording, and flight-mode names per autopilot (pymavlink's mode maps).
+
+Pure functions of a message (and the current snapshot); the link applies the changes under its
+state lock and decides which sender to believe."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from app.core.link.errors import LinkError
+from app.core.types import StatusText, VehicleState
+
+AUTOPILOTS = {
+    mavlink2.MAV_AUTOPILOT_PX4: "px4",
+    mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot",
+    mavlink2.MAV_AUTOPILOT_GENERIC: "generic",
+}
+NOT_VEHICLES = frozenset(
+    {
+        mavlink2.MAV_TYPE_GCS,
+        mavlink2.MAV_TYPE_GIMBAL,
+        mavlink2.MAV_TYPE_ADSB,
+        mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+    }
+)
+# Prefixes autopilots put before the reason; the result words already say "denied".
+_STATUSTEXT_PREFIX = re.compile(
+    r"^(?:PreArm|Arm|Disarm|Arming denied|Disarming denied|Arming refused)\s*[:!]\s*",
+    re.IGNORECASE,
+)
+
+
+def is_vehicle_heartbeat(msg: Any) -> bool:
+    """False for another GCS, a gimbal, a companion computer: they are not what we fly."""
+    return msg.type not in NOT_VEHICLES and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID
+
+
+def heartbeat_changes(msg: Any, now: int) -> dict[str, Any]:
+    """The snapshot fields a vehicle's own HEARTBEAT sets (armed comes only from here)."""
+    return {
+        "link_up": True,
+        "system_id": msg.get_srcSystem(),
+        "component_id": msg.get_srcComponent(),
+        "autopilot": AUTOPILOTS.get(msg.autopilot, "unknown"),
+        "mode": mavutil.mode_string_v10(msg),
+        "armed": bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
+        "t_heartbeat_ns": now,
+    }
+
+
+def _attitude(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    return {
+        "roll": msg.roll,
+        "pitch": msg.pitch,
+        "yaw": msg.yaw,
+        "rollspeed": msg.rollspeed,
+        "pitchspeed": msg.pitchspeed,
+        "yawspeed": msg.yawspeed,
+        "t_attitude_ns": now,
+    }
+
+
+def _global_position(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    changes: dict[str, Any] = {
+        "lat": msg.lat / 1e7,
+        "lon": msg.lon / 1e7,
+        "alt_m": msg.relative_alt / 1000.0,
+        "vx": msg.vx / 100.0,
+        "vy": msg.vy / 100.0,
+        "vz": msg.vz / 100.0,
+        "t_position_ns": now,
+    }
+    if msg.hdg != 65535:
+        changes["heading_deg"] = msg.hdg / 100.0
+    return changes
+
+
+def _local_position(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    changes: dict[str, Any] = {"vx": msg.vx, "vy": msg.vy, "vz": msg.vz}
+    if state.lat is None:  # no GPS position: altitude from the local frame
+        changes["alt_m"] = -msg.z
+        changes["t_position_ns"] = now
+    return changes
+
+
+def _vfr_hud(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    return {
+        "groundspeed": msg.groundspeed,
+        "airspeed": msg.airspeed,
+        "climb": msg.climb,
+        "throttle_pct": float(msg.throttle),
+        "heading_deg": float(msg.heading),
+    }
+
+
+def _sys_status(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    voltage = None if msg.voltage_battery in (0, 65535) else msg.voltage_battery / 1000.0
+    remaining = None if msg.battery_remaining < 0 else int(msg.battery_remaining)
+    return {"battery_voltage": voltage, "battery_remaining": remaining}
+
+
+def _highres_imu(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    return {"accel_body": (msg.xacc, msg.yacc, msg.zacc)}
+
+
+def _scaled_imu(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    g = 9.80665 / 1000.0  # mG -> m/s²
+    return {"accel_body": (msg.xacc * g, msg.yacc * g, msg.zacc * g)}
+
+
+# Message type -> the snapshot fields it changes. HEARTBEAT, STATUSTEXT and COMMAND_ACK are
+# handled by the link itself (vehicle identity, text history, command answers).
+STATE_UPDATES: dict[str, Callable[[Any, VehicleState, int], dict[str, Any]]] = {
+    "ATTITUDE": _attitude,
+    "GLOBAL_POSITION_INT": _global_position,
+    "LOCAL_POSITION_NED": _local_position,
+    "VFR_HUD": _vfr_hud,
+    "SYS_STATUS": _sys_status,
+    "HIGHRES_IMU": _highres_imu,
+    "SCALED_IMU": _scaled_imu,
+}
+
+
+def statustext_text(msg: Any) -> str:
+    """The text of a STATUSTEXT, decoded and stripped of its NUL padding."""
+    text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
+    return text.rstrip("\x00").strip()
+
+
+def statustext_entry(msg: Any, now: int) -> StatusText:
+    return StatusText(now, int(msg.severity), statustext_text(msg))
+
+
+def statustext_detail(text: str) -> str:
+    """'Arm: Throttle too high' -> 'throttle too high' (the reason, ready to follow a verb)."""
+    detail = _STATUSTEXT_PREFIX.sub("", text.strip())
+    if len(detail) > 1 and detail[0].isupper() and not detail[1].isupper():
+        detail = detail[0].lower() + detail[1:]
+    return detail
+
+
+def px4_mode_names() -> list[str]:
+    return sorted(mavutil.px4_map)
+
+
+def mode_params(name: str, autopilot: str, mav_type: int) -> tuple[float, float, float]:
+    """MAV_CMD_DO_SET_MODE params 1..3 for a mode name. Raises LinkError listing valid names."""
+    key = name.strip().upper()
+    if autopilot == "px4":
+        key = key.removeprefix("AUTO.")
+        entry = mavutil.px4_map.get(key)
+        if entry is None:
+            raise LinkError(f"PX4 has no mode {name!r}: use one of {', '.join(px4_mode_names())}")
+        base, main, sub = entry
+        return float(base), float(main), float(sub)
+    mapping = mavutil.mode_mapping_byname(mav_type) or {}
+    if key not in mapping:
+        valid = ", ".join(sorted(mapping)) or "(none known for this vehicle type)"
+        raise LinkError(f"the vehicle has no mode {name!r}: use one of {valid}")
+    return float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mapping[key]), 0.0
