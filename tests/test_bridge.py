@@ -125,6 +125,35 @@ def test_port_in_use_is_reported():
     assert str(port) in lines[0]
 
 
+def test_udpin_port_shared_by_another_program_is_refused():
+    # pymavlink (a second bridge, sim-vehicle, MAVProxy) binds udpin with SO_REUSEADDR, so the
+    # operating system alone lets a second program in; the bridge must refuse it itself.
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+        other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        other.bind(("127.0.0.1", 0))
+        port = other.getsockname()[1]
+        proc = bridge(
+            "--source", "demo", "--mavlink", f"udpin:127.0.0.1:{port}", "--connect-timeout", "3"
+        )
+        _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert f"port {port} is already in use by another program" in lines[0]
+
+
+def test_signing_key_file_problems_are_one_line(tmp_path):
+    missing = tmp_path / "nokey"
+    proc = bridge("--mavlink", "udpout:127.0.0.1:14999", "--signing-key", str(missing))
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "signing key file" in lines[0] and str(missing) in lines[0], err
+    proc = bridge("--signing-key", str(missing))
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2 and "needs --mavlink" in err
+
+
 def test_unreachable_vehicle_fails_after_timeout():
     port = free_udp_port()  # nobody listens there
     proc = bridge(

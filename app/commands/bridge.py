@@ -122,6 +122,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="motion cueing / platform configuration (JSON)",
     )
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing: FILE holds 32 raw bytes or a passphrase (SHA-256, as MAVProxy's "
+        "'signing setup'); sends signed, ignores unsigned or badly signed messages",
+    )
     p.add_argument("--quiet", action="store_true", help="no status lines")
     p.set_defaults(func=run)
 
@@ -163,6 +170,12 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.system_id < 256 or not 0 < args.component_id < 256:
         print("bridge: --system-id and --component-id must be 1..255", file=sys.stderr)
         return 2
+    if args.signing_key is not None and args.mavlink is None:
+        print(
+            "bridge: --signing-key needs --mavlink: the built-in simulated vehicle does not sign",
+            file=sys.stderr,
+        )
+        return 2
     config = CoreConfig(
         sources=args.source or ["demo"],
         mavlink=args.mavlink,
@@ -182,6 +195,7 @@ def run(args: argparse.Namespace) -> int:
         motion_config=args.motion_config,
         auto_engage=args.engage,
         auto_arm=args.arm,
+        signing_key_file=args.signing_key,
     )
     core = CockpitCore(config)
     try:

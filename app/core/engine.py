@@ -23,7 +23,7 @@ from app.core.control.safety import SafetyArbiter, SafetyConfig
 from app.core.input.evdev_source import hotplug_opener
 from app.core.input.loop import InputLoop, make_hotplug
 from app.core.input.opener import open_sources
-from app.core.link import LinkStats, MavlinkLink, SendPolicy
+from app.core.link import LinkStats, MavlinkLink, SendPolicy, read_signing_key
 from app.core.logs.session_log import LogStatus, SessionLog, device_to_dict
 from app.core.processing.pipeline import Pipeline
 from app.core.processing.profiles import (
@@ -76,6 +76,7 @@ class CoreConfig:
     auto_engage: bool = False
     auto_arm: bool = False
     sim_vehicle_url: str | None = None  # where the built-in vehicle listens (default: free port)
+    signing_key_file: Path | None = None  # MAVLink 2 signing key (32 raw bytes or a passphrase)
 
 
 @dataclass(frozen=True, slots=True)
@@ -246,8 +247,10 @@ class CockpitCore:
             fixed_hz=cfg.fixed_hz,
         )
         try:
+            key = read_signing_key(cfg.signing_key_file) if cfg.signing_key_file else None
             self.link = MavlinkLink(
                 self.link_url,
+                signing_key=key,
                 system_id=cfg.system_id,
                 component_id=cfg.component_id,
                 protocol=cfg.protocol,

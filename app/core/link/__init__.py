@@ -10,7 +10,13 @@ sim, logs, motion or engine, and never Qt.
 """
 
 from app.core.link.commands import FORCE_DISARM_MAGIC, CommandHandle, CommandResult
-from app.core.link.connection import open_mavlink2, parse_connection, reset_parser
+from app.core.link.connection import (
+    is_serial,
+    open_mavlink2,
+    parse_connection,
+    reset_parser,
+    validate_connection,
+)
 from app.core.link.errors import LinkError
 from app.core.link.mavlink_link import (
     DEFAULT_TARGET_COMPONENT,
@@ -28,6 +34,7 @@ from app.core.link.payload import (
     rc_override_payload,
 )
 from app.core.link.send_policy import SEND_MODES, SendPolicy
+from app.core.link.signing import key_from_bytes, read_signing_key
 from app.core.link.stats import LinkStats
 from app.core.link.telemetry import mode_params, px4_mode_names, statustext_detail
 
@@ -48,12 +55,16 @@ __all__ = [
     "MavlinkLink",
     "RcChannelMap",
     "SendPolicy",
+    "is_serial",
+    "key_from_bytes",
     "manual_control_payload",
     "mode_params",
     "open_mavlink2",
     "parse_connection",
     "px4_mode_names",
     "rc_override_payload",
+    "read_signing_key",
     "reset_parser",
     "statustext_detail",
+    "validate_connection",
 ]

@@ -130,8 +130,22 @@ class CommandQueue:
         interval_ns: int | None = None,
         attempts: int | None = None,
         until_disarmed: bool = False,
+        reuse: bool = False,
     ) -> CommandHandle:
+        """Send a command now and retry it. `reuse`: while the same request is in flight, send
+        one more datagram and return its handle instead of replacing it."""
         now = time.monotonic_ns()
+        if reuse and connected:
+            with self._lock:
+                current = self._commands.get(command)
+                if current is not None and current.name == name:
+                    confirmation = min(current.attempts, 255)
+                    current.attempts += 1  # an extra send: the retry schedule stays as it is
+                else:
+                    current = None
+            if current is not None:
+                self._send(command, confirmation, current.params)
+                return current.handle
         handle = CommandHandle(name)
         cmd = PendingCommand(
             name=name,

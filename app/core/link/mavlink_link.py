@@ -44,6 +44,7 @@ from app.core.link.payload import (
     rc_override_payload,
 )
 from app.core.link.send_policy import SendPolicy, SendSchedule
+from app.core.link.signing import enable_signing
 from app.core.link.stats import LATENCY_WINDOW, STATS_MAX_AGE_NS, LinkStats, percentile_ms
 from app.core.link.telemetry import (
     STATE_UPDATES,
@@ -64,6 +65,7 @@ DEFAULT_TARGET_SYSTEM = (
 DEFAULT_TARGET_COMPONENT = 1
 STATUSTEXT_KEEP = 20
 _READ_SIZE = 4096
+_UDP_MAX = 65535
 _RX_TIMEOUT_S = 0.1
 _TIMER_MAX_WAIT_S = 0.05
 
@@ -86,6 +88,7 @@ class MavlinkLink:
         link_lost_after_s: float = LINK_LOST_AFTER_S,
         command_retry_s: float = 0.5,
         command_attempts: int = 5,
+        signing_key: bytes | None = None,
     ) -> None:
         if protocol not in PROTOCOLS:
             raise LinkError(f"protocol {protocol!r} unknown: use one of {', '.join(PROTOCOLS)}")
@@ -106,7 +109,20 @@ class MavlinkLink:
 
         self._conn: Any = None
         self._mav: Any = None
-        self._is_udp = url.startswith("udp")
+        kind = url.strip().split(":", 1)[0]
+        self._is_udp = kind.startswith("udp")
+        # udpin / udpout: we read the socket ourselves to know who sent each datagram, and a
+        # listener writes only to the vehicle (pymavlink's udpin writes to every past sender).
+        self._own_udp = kind in ("udpin", "udp", "udpout")
+        self._udp_listener = kind in ("udpin", "udp")
+        self._vehicle_addr: tuple[str, int] | None = None  # where the vehicle's heartbeat came from
+        self._peer_addr: tuple[str, int] | None = None  # last sender of valid MAVLink
+        if signing_key is not None and len(signing_key) != 32:
+            raise LinkError(f"signing key must be 32 bytes, got {len(signing_key)}")
+        self._signing_key = signing_key
+        self._acks_ignored = 0
+        self._signature_rejects = 0
+        self._spoofs_ignored = 0
         # _cond: guards _schedule (the send-policy state); held for a few attribute updates.
         self._cond = threading.Condition(threading.Lock())
         self._schedule = SendSchedule(self.policy)
@@ -153,6 +169,8 @@ class MavlinkLink:
             self.url, source_system=self.system_id, source_component=self.component_id
         )
         self._mav = self._conn.mav
+        if self._signing_key is not None:
+            enable_signing(self._mav, self._signing_key)
         self._closed.clear()
         self._next_heartbeat_ns = time.monotonic_ns()
         for name, target in (("mavlink-rx", self._rx_loop), ("mavlink-timer", self._timer_loop)):
@@ -292,10 +310,13 @@ class MavlinkLink:
             self._last_error = "TCP connection down, reconnecting"
             return False
         try:
-            try:
-                conn.write(buf)
-            except RuntimeError:
-                # pymavlink's udpin client set changed under us (rx thread saw a new peer).
+            if self._udp_listener:
+                dest = self._vehicle_addr or self._peer_addr
+                if dest is None:
+                    self._last_error = "nothing has sent MAVLink to our udpin port yet"
+                    return False
+                conn.port.sendto(buf, dest)
+            else:
                 conn.write(buf)
         except (OSError, RuntimeError) as exc:
             self._last_error = f"write to {self.url} failed: {exc}"
@@ -366,13 +387,21 @@ class MavlinkLink:
     def _rx_loop(self) -> None:
         conn = self._conn
         fd = getattr(conn, "fd", None)
+        sock = conn.port if self._own_udp else None
         while not self._closed.is_set():
+            addr: tuple[str, int] | None = None
             try:
                 if fd is not None:
                     readable, _, _ = select.select([fd], [], [], _RX_TIMEOUT_S)
                     if not readable:
                         continue
-                data = conn.recv(_READ_SIZE)
+                if sock is not None:
+                    try:
+                        data, addr = sock.recvfrom(_UDP_MAX)
+                    except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+                        continue  # ICMP "port unreachable" of a udpout peer not up yet
+                else:
+                    data = conn.recv(_READ_SIZE)
             except (OSError, ValueError) as exc:  # ValueError: fd closed by close()
                 if self._closed.is_set():
                     return
@@ -384,9 +413,9 @@ class MavlinkLink:
                 if fd is None:
                     self._closed.wait(0.005)
                 continue
-            self._handle_data(data)
+            self._handle_data(data, addr)
 
-    def _handle_data(self, data: bytes) -> None:
+    def _handle_data(self, data: bytes, addr: tuple[str, int] | None = None) -> None:
         mav = self._mav
         bad = False
         try:
@@ -402,10 +431,14 @@ class MavlinkLink:
         for msg in messages:
             if msg.get_type() == "BAD_DATA":
                 bad = True
+                if "signature" in str(getattr(msg, "reason", "")):
+                    self._signature_rejects += 1
                 continue
             self._received += 1
+            if addr is not None and self._peer_addr != addr:
+                self._peer_addr = addr
             try:
-                self._dispatch(msg, time.monotonic_ns())
+                self._dispatch(msg, time.monotonic_ns(), addr)
             except (AttributeError, TypeError, ValueError, KeyError, UnicodeError) as exc:
                 bad = True
                 log.warning(
@@ -414,34 +447,70 @@ class MavlinkLink:
         if bad:
             self._bad_datagrams += 1
 
-    def _dispatch(self, msg: Any, now: int) -> None:
+    def _dispatch(self, msg: Any, now: int, addr: tuple[str, int] | None = None) -> None:
         kind = msg.get_type()
-        src = msg.get_srcSystem()
         if kind == "HEARTBEAT":
-            self._on_heartbeat(msg, now)
+            self._on_heartbeat(msg, now, addr)
             return
-        if not self._vehicle_known or src != self._target[0]:
+        # Only the vehicle we fly speaks for it: its system id, from its address. (Unsigned,
+        # anyone who can reach our port from that address and knows the ids can still lie;
+        # docs/safety.md "What the link trusts".)
+        if not self._vehicle_known or msg.get_srcSystem() != self._target[0]:
+            return
+        if addr != self._vehicle_addr:
+            self._spoofs_ignored += 1
             return
         if kind == "STATUSTEXT":
             self._on_statustext(msg, now)
         elif kind == "COMMAND_ACK":
-            self._commands.on_ack(msg.command, msg.result, now)
+            self._on_command_ack(msg, now)
         else:
             update = STATE_UPDATES.get(kind)
             if update is not None:
                 with self._state_lock:
                     self._vehicle = replace(self._vehicle, **update(msg, self._vehicle, now))
 
-    def _on_heartbeat(self, msg: Any, now: int) -> None:
+    def _on_command_ack(self, msg: Any, now: int) -> None:
+        """An ack counts only from the vehicle's own component and only when addressed to us.
+        Acks without targets (MAVLink 1, or 0 = unset) come from the vehicle, which is checked
+        above: behind a router every GCS sees every ack, and one for another GCS must never end
+        our retries or be reported as our result."""
+        target_system = getattr(msg, "target_system", 0) or 0
+        target_component = getattr(msg, "target_component", 0) or 0
+        if (
+            msg.get_srcComponent() != self._target[1]
+            or target_system not in (0, self.system_id)
+            or target_component not in (0, self.component_id)
+        ):
+            self._acks_ignored += 1
+            log.debug(
+                "ignored COMMAND_ACK %d from %d/%d for %d/%d",
+                msg.command,
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                target_system,
+                target_component,
+            )
+            return
+        self._commands.on_ack(msg.command, msg.result, now)
+
+    def _on_heartbeat(self, msg: Any, now: int, addr: tuple[str, int] | None = None) -> None:
         if not is_vehicle_heartbeat(msg):
             return  # another GCS, a gimbal, a companion computer
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
         came_up = False
         with self._state_lock:
-            if self._vehicle.link_up and (src, comp) != self._target:
-                return  # a second vehicle: we stay on the first while it is alive
+            if self._vehicle.link_up and (
+                (src, comp) != self._target or addr != self._vehicle_addr
+            ):
+                # A second vehicle, or someone claiming to be ours from another address: we
+                # stay on the first while it is alive. Armed / mode come only from it.
+                if (src, comp) == self._target:
+                    self._spoofs_ignored += 1
+                return
             if (src, comp) != self._target or not self._vehicle_known:
-                log.info("vehicle found: system %d component %d", src, comp)
+                log.info("vehicle found: system %d component %d at %s", src, comp, addr)
+            self._vehicle_addr = addr
             self._target = (src, comp)
             self._vehicle_known = True
             self._mav_type = msg.type
@@ -477,8 +546,10 @@ class MavlinkLink:
         )
 
     def force_disarm(self) -> CommandHandle:
-        """param2 = 21196: disarm even in the air. Sent now, repeated until accepted or the
-        vehicle's heartbeat says disarmed. Non-blocking (the e-stop path calls it)."""
+        """param2 = 21196: disarm even in the air. Sends one COMMAND_LONG now, every call, and
+        never blocks; the link repeats it every 0.2 s until an ACCEPTED ack addressed to us or the
+        vehicle's heartbeat says disarmed. A call while one is in flight sends one more datagram
+        and returns the same handle (the safety authority calls this at ~10 Hz)."""
         return self._command(
             "force_disarm",
             "force disarm",
@@ -487,6 +558,7 @@ class MavlinkLink:
             interval_ns=200_000_000,
             attempts=50,
             until_disarmed=True,
+            reuse=True,
         )
 
     def set_mode(self, name: str) -> CommandHandle:
@@ -512,6 +584,7 @@ class MavlinkLink:
         interval_ns: int | None = None,
         attempts: int | None = None,
         until_disarmed: bool = False,
+        reuse: bool = False,
     ) -> CommandHandle:
         return self._commands.start(
             name,
@@ -522,6 +595,7 @@ class MavlinkLink:
             interval_ns=interval_ns,
             attempts=attempts,
             until_disarmed=until_disarmed,
+            reuse=reuse,
         )
 
     def _send_command(self, command: int, confirmation: int, params: tuple[float, ...]) -> bool:
@@ -571,6 +645,10 @@ class MavlinkLink:
             heartbeats_sent=heartbeats,
             messages_received=self._received,
             vehicle_system_id=self._target[0] if self._vehicle_known else 0,
+            signed=self._signing_key is not None,
+            signature_rejects=self._signature_rejects,
+            acks_ignored=self._acks_ignored,
+            spoofs_ignored=self._spoofs_ignored,
         )
         self._stats_cache = (now, stats)
         return stats

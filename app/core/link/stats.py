@@ -26,6 +26,10 @@ class LinkStats:
     heartbeats_sent: int = 0
     messages_received: int = 0
     vehicle_system_id: int = 0
+    signed: bool = False  # MAVLink 2 signing on: unsigned / badly signed input is dropped
+    signature_rejects: int = 0  # messages dropped for a missing or bad signature
+    acks_ignored: int = 0  # COMMAND_ACKs not addressed to us (another GCS behind a router)
+    spoofs_ignored: int = 0  # vehicle-id messages from an address that is not the vehicle's
 
 
 def percentile_ms(sorted_ns: list[int], q: float) -> float | None:
