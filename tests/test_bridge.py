@@ -154,6 +154,113 @@ def test_signing_key_file_problems_are_one_line(tmp_path):
     assert proc.returncode == 2 and "needs --mavlink" in err
 
 
+def test_demo_asks_a_px4_vehicle_for_stabilized_before_arming():
+    proc = bridge("--source", "demo", "--engage", "--arm", "--duration", "6")
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    lines = out.splitlines()
+    ask = next(
+        (i for i, line in enumerate(lines) if "demo pilot flies a manual-throttle circuit" in line),
+        None,
+    )
+    assert ask is not None and "asking the vehicle for STABILIZED" in lines[ask], out
+    accepted = next((i for i, line in enumerate(lines) if "mode STABILIZED accepted" in line), None)
+    arming = next((i for i, line in enumerate(lines) if "arming accepted" in line), None)
+    assert accepted is not None and arming is not None, out
+    assert ask < arming
+
+
+class ArduPilotDouble:
+    """An ArduCopter-like peer on loopback: heartbeats, acks every COMMAND_LONG (ACCEPTED, to
+    the sender), arms when told, and records the commands in order."""
+
+    def __init__(self) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+        self.m = mav2
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.02)
+        self.port = self.sock.getsockname()[1]
+        self.mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.mav.robust_parsing = True
+        self.armed = False
+        self.commands: list[tuple[int, float, float]] = []
+        self.peer = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        m = self.m
+        next_beat = 0.0
+        while not self._stop.is_set():
+            try:
+                data, self.peer = self.sock.recvfrom(4096)
+                for msg in self.mav.parse_buffer(data) or []:
+                    if msg.get_type() != "COMMAND_LONG":
+                        continue
+                    self.commands.append((msg.command, msg.param1, msg.param2))
+                    if msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
+                        self.armed = msg.param1 == 1.0
+                    ack = self.mav.command_ack_encode(
+                        msg.command,
+                        m.MAV_RESULT_ACCEPTED,
+                        0,
+                        0,
+                        msg.get_srcSystem(),
+                        msg.get_srcComponent(),
+                    )
+                    self.sock.sendto(ack.pack(self.mav), self.peer)
+            except TimeoutError:
+                pass
+            except OSError:
+                return
+            if self.peer and time.monotonic() >= next_beat:
+                base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                base |= m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+                hb = self.mav.heartbeat_encode(
+                    m.MAV_TYPE_QUADROTOR,
+                    m.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    base,
+                    0,
+                    m.MAV_STATE_STANDBY,
+                )
+                self.sock.sendto(hb.pack(self.mav), self.peer)
+                next_beat = time.monotonic() + 0.2
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1)
+        self.sock.close()
+
+
+def test_demo_asks_an_ardupilot_vehicle_for_stabilize_before_arming():
+    vehicle = ArduPilotDouble()
+    try:
+        proc = bridge(
+            "--source",
+            "demo",
+            "--mavlink",
+            f"udpout:127.0.0.1:{vehicle.port}",
+            "--engage",
+            "--arm",
+            "--duration",
+            "5",
+        )
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+        assert "asking the vehicle for STABILIZE" in out and "mode STABILIZE accepted" in out, out
+        m = vehicle.m
+        kinds = [c for c, _p1, _p2 in vehicle.commands]
+        assert m.MAV_CMD_DO_SET_MODE in kinds and m.MAV_CMD_COMPONENT_ARM_DISARM in kinds, kinds
+        mode_at = kinds.index(m.MAV_CMD_DO_SET_MODE)
+        assert vehicle.commands[mode_at][2] == 0.0  # ArduCopter STABILIZE = custom mode 0
+        assert mode_at < kinds.index(m.MAV_CMD_COMPONENT_ARM_DISARM)
+    finally:
+        vehicle.close()
+
+
 def test_unreachable_vehicle_fails_after_timeout():
     port = free_udp_port()  # nobody listens there
     proc = bridge(

@@ -71,9 +71,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--rate-cap",
         type=positive_float,
-        default=250.0,
+        default=None,
         metavar="HZ",
-        help="on-change: at most this many datagrams a second (default 250)",
+        help="on-change: at most this many datagrams a second (default 250; on a serial radio "
+        "link what fits half of its bytes per second)",
     )
     p.add_argument(
         "--keepalive",
@@ -123,6 +124,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="motion cueing / platform configuration (JSON)",
     )
     p.add_argument(
+        "--mode",
+        metavar="NAME",
+        help="flight mode to ask for once the vehicle is known: PX4 POSCTL, ALTCTL, STABILIZED, "
+        "MANUAL, ACRO...; ArduPilot STABILIZE, ALT_HOLD, LOITER...; or manual-throttle "
+        "(STABILIZED / STABILIZE). Default with --source demo: manual-throttle",
+    )
+    p.add_argument(
         "--signing-key",
         type=Path,
         metavar="FILE",
@@ -158,9 +166,12 @@ def _status_line(core, started: float) -> str:
         if snap.safety_reason and (snap.safety_state is not SafetyState.ENGAGED)
         else ""
     )
+    radio = ""
+    if link and link.budget_bytes_per_s:
+        radio = f" | radio {link.bytes_per_s:.0f}/{link.budget_bytes_per_s:.0f} B/s"
     return (
         f"[{time.monotonic() - started:6.1f}s] {snap.safety_state.value}{reason} | send {rate} "
-        f"{lat} | {sticks} | {vehicle}"
+        f"{lat}{radio} | {sticks} | {vehicle}"
     )
 
 
@@ -176,8 +187,12 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    sources = args.source or ["demo"]
+    # The demo pilot flies a manual-throttle circuit; PX4's default Position mode would hold
+    # altitude and the circuit would barely climb.
+    demo_mode = args.mode is None and "demo" in sources
     config = CoreConfig(
-        sources=args.source or ["demo"],
+        sources=sources,
         mavlink=args.mavlink,
         protocol=args.protocol,
         send_mode=args.send_mode,
@@ -196,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
         auto_engage=args.engage,
         auto_arm=args.arm,
         signing_key_file=args.signing_key,
+        mode="manual-throttle" if demo_mode else args.mode,
     )
     core = CockpitCore(config)
     try:
@@ -225,7 +241,16 @@ def run(args: argparse.Namespace) -> int:
     def on_event(kind, payload):
         if args.quiet:
             return
-        if kind in (
+        if kind == "mode_request":
+            _asked, name = payload
+            if demo_mode:
+                messages.put(
+                    f"bridge: demo pilot flies a manual-throttle circuit: asking the vehicle "
+                    f"for {name}"
+                )
+            else:
+                messages.put(f"bridge: asking the vehicle for mode {name}")
+        elif kind in (
             "statustext",
             "command_result",
             "log_error",
@@ -318,5 +343,7 @@ def _describe(payload) -> str:
     if isinstance(payload, tuple) and len(payload) == 3:
         old, new, reason = payload
         return f"{getattr(old, 'value', old)} -> {getattr(new, 'value', new)}: {reason}"
+    if isinstance(payload, tuple) and len(payload) == 2 and hasattr(payload[1], "text"):
+        return str(payload[1].text)  # command_result: (name, CommandResult)
     text = getattr(payload, "text", None)
     return str(text if text is not None else payload)

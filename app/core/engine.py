@@ -59,7 +59,7 @@ class CoreConfig:
     mavlink: str | None = None  # None: the built-in simulated vehicle on loopback
     protocol: str = "manual-control"
     send_mode: str = "on-change"
-    rate_cap_hz: float = 250.0
+    rate_cap_hz: float | None = None  # None: 250 Hz on a network link, the radio budget on serial
     keepalive_hz: float = 50.0
     fixed_hz: float = 25.0
     system_id: int = 255
@@ -77,6 +77,7 @@ class CoreConfig:
     auto_arm: bool = False
     sim_vehicle_url: str | None = None  # where the built-in vehicle listens (default: free port)
     signing_key_file: Path | None = None  # MAVLink 2 signing key (32 raw bytes or a passphrase)
+    mode: str | None = None  # flight mode asked for once the vehicle is known ("manual-throttle")
 
 
 @dataclass(frozen=True, slots=True)
@@ -251,6 +252,7 @@ class CockpitCore:
             self.link = MavlinkLink(
                 self.link_url,
                 signing_key=key,
+                initial_mode=cfg.mode,
                 system_id=cfg.system_id,
                 component_id=cfg.component_id,
                 protocol=cfg.protocol,
@@ -593,9 +595,10 @@ class CockpitCore:
             "protocol": cfg.protocol,
             "send_policy": {
                 "mode": cfg.send_mode,
-                "rate_cap_hz": cfg.rate_cap_hz,
-                "keepalive_hz": cfg.keepalive_hz,
-                "fixed_hz": cfg.fixed_hz,
+                # What the link applies (an automatic cap is resolved from the link's kind).
+                "rate_cap_hz": self.link.policy.rate_cap_hz if self.link else cfg.rate_cap_hz,
+                "keepalive_hz": self.link.policy.keepalive_hz if self.link else cfg.keepalive_hz,
+                "fixed_hz": self.link.policy.fixed_hz if self.link else cfg.fixed_hz,
             },
         }
 

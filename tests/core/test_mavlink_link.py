@@ -367,14 +367,18 @@ def test_keepalive_resends_latest_at_its_rate(peer):
         since = time.monotonic_ns()
         link.submit(frame(pitch=0.3))
         time.sleep(1.0)
+        rate = link.stats().send_rate_hz
+        link.stop_sending()  # then the count on the wire and the link's counters can agree
         elapsed = (time.monotonic_ns() - since) / 1e9
+        sent = lambda: link.stats().frames_sent + link.stats().keepalives_sent  # noqa: E731
+        assert wait_for(lambda: len(peer.of_type("MANUAL_CONTROL", since)) == sent())
         got = peer.of_type("MANUAL_CONTROL", since)
         assert 25 <= len(got) / elapsed <= 60  # 50 Hz, generous for a loaded CI machine
         assert all(m.x == 300 for m in got)
         assert len(results) == 1  # keepalives are not reported per frame
         stats = link.stats()
         assert stats.frames_sent == 1 and stats.keepalives_sent == len(got) - 1
-        assert 25 <= stats.send_rate_hz <= 60
+        assert 25 <= rate <= 60
     finally:
         link.close()
 

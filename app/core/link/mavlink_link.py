@@ -34,7 +34,7 @@ from app.core.link.commands import (
     CommandQueue,
     CommandResult,
 )
-from app.core.link.connection import open_mavlink2, parse_connection, reset_parser
+from app.core.link.connection import is_serial, open_mavlink2, parse_connection, reset_parser
 from app.core.link.errors import LinkError
 from app.core.link.payload import (
     MANUAL_CONTROL,
@@ -43,15 +43,22 @@ from app.core.link.payload import (
     manual_control_payload,
     rc_override_payload,
 )
-from app.core.link.send_policy import SendPolicy, SendSchedule
+from app.core.link.send_policy import (
+    DEFAULT_RATE_CAP_HZ,
+    SendPolicy,
+    SendSchedule,
+    fit_to_budget,
+    radio_budget,
+)
 from app.core.link.signing import enable_signing
 from app.core.link.stats import LATENCY_WINDOW, STATS_MAX_AGE_NS, LinkStats, percentile_ms
 from app.core.link.telemetry import (
     STATE_UPDATES,
+    StatusTextAssembler,
     heartbeat_changes,
     is_vehicle_heartbeat,
     mode_params,
-    statustext_entry,
+    resolve_mode_name,
 )
 from app.core.types import ControlFrame, FrameResult, StatusText, VehicleState
 
@@ -89,22 +96,36 @@ class MavlinkLink:
         command_retry_s: float = 0.5,
         command_attempts: int = 5,
         signing_key: bytes | None = None,
+        initial_mode: str | None = None,
     ) -> None:
         if protocol not in PROTOCOLS:
             raise LinkError(f"protocol {protocol!r} unknown: use one of {', '.join(PROTOCOLS)}")
-        parse_connection(url)
+        _device, baud = parse_connection(url)
         self.url = url
         self.system_id = system_id
         self.component_id = component_id
         self.protocol = protocol
-        self.policy = policy or SendPolicy()
+        policy = policy or SendPolicy()
         if rc_map is None:
             self.rc_map = RcChannelMap()
         elif isinstance(rc_map, RcChannelMap):
             self.rc_map = rc_map
         else:
             self.rc_map = RcChannelMap.from_dict(rc_map)
+        if signing_key is not None and len(signing_key) != 32:
+            raise LinkError(f"signing key must be 32 bytes, got {len(signing_key)}")
+        self._signing_key = signing_key
+        # A serial link is a radio until proven otherwise: an automatic rate cap fits a budget.
+        self.budget_bytes_per_s = radio_budget(baud) if is_serial(url) else None
+        if policy.rate_cap_hz is None:
+            if self.budget_bytes_per_s is not None:
+                policy = fit_to_budget(policy, self.budget_bytes_per_s, self._frame_bytes())
+            else:
+                policy = replace(policy, rate_cap_hz=DEFAULT_RATE_CAP_HZ)
+        self.policy = policy
         self._on_result = on_result
+        self.initial_mode = initial_mode
+        self._initial_mode_asked = False
         self._lost_after_ns = int(link_lost_after_s * 1e9)
 
         self._conn: Any = None
@@ -117,9 +138,6 @@ class MavlinkLink:
         self._udp_listener = kind in ("udpin", "udp")
         self._vehicle_addr: tuple[str, int] | None = None  # where the vehicle's heartbeat came from
         self._peer_addr: tuple[str, int] | None = None  # last sender of valid MAVLink
-        if signing_key is not None and len(signing_key) != 32:
-            raise LinkError(f"signing key must be 32 bytes, got {len(signing_key)}")
-        self._signing_key = signing_key
         self._acks_ignored = 0
         self._signature_rejects = 0
         self._spoofs_ignored = 0
@@ -132,10 +150,12 @@ class MavlinkLink:
         self._keepalives = 0
         self._superseded = 0
         self._stopped = 0
+        self._unchanged = 0
         self._heartbeats = 0
         self._latencies: deque[int] = deque(maxlen=LATENCY_WINDOW)
         self._stats_cache: tuple[int, LinkStats] | None = None
         self._send_times: deque[int] = deque(maxlen=4096)
+        self._tx_bytes: deque[tuple[int, int]] = deque(maxlen=8192)  # (t, bytes) of every write
         self._last_error = ""
         # Receive side.
         self._state_lock = threading.Lock()
@@ -145,6 +165,7 @@ class MavlinkLink:
         self._mav_type = mavlink2.MAV_TYPE_GENERIC
         self._last_vehicle_hb_ns = 0
         self._statustexts: deque[StatusText] = deque(maxlen=STATUSTEXT_KEEP)
+        self._chunks = StatusTextAssembler()
         self._bad_datagrams = 0
         self._received = 0
         self._commands = CommandQueue(
@@ -159,6 +180,22 @@ class MavlinkLink:
         self._closed = threading.Event()
         self._threads: list[threading.Thread] = []
         self._next_heartbeat_ns = 0
+
+    def _frame_bytes(self) -> int:
+        """Bytes of one stick datagram at full deflection (MAVLink 2 trims trailing zeros, so
+        this is the largest), signature included when signing."""
+        mav = mavlink2.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
+        full = ControlFrame(1.0, 1.0, 1.0, 1.0, 0xFFFF_FFFF, 0, 0)
+        if self.protocol == MANUAL_CONTROL:
+            p = manual_control_payload(full)
+            msg = mav.manual_control_encode(
+                255, p["x"], p["y"], p["z"], p["r"], p["buttons"], p.get("buttons2", 0)
+            )
+        else:
+            p = rc_override_payload(full, self.rc_map)
+            chans = [p.get(f"ch{n}", 0) for n in range(1, 19)]
+            msg = mav.rc_channels_override_encode(255, 255, *chans)
+        return len(msg.pack(mav)) + (13 if self._signing_key is not None else 0)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> MavlinkLink:
@@ -233,15 +270,29 @@ class MavlinkLink:
     def submit(self, frame: ControlFrame) -> None:
         """Hand over the newest frame; never blocks on the network or the receive side."""
         now = time.monotonic_ns()
+        key = self._wire_key(frame)
         with self._cond:
             gen = self._schedule.gen
-            send_now, superseded, wake = self._schedule.submit(frame, now)
+            action, superseded, wake = self._schedule.submit(frame, now, key)
             if wake:
                 self._cond.notify()
         if superseded is not None:
             self._count_superseded(superseded)
-        if send_now:
+        if action == "send":
             self._send_frame(frame, gen, keepalive=False)
+        elif action == "unchanged":
+            with self._send_lock:
+                self._unchanged += 1
+            self._report(FrameResult(frame, "unchanged", protocol=self.protocol, payload=key[2]))
+
+    def _wire_key(self, frame: ControlFrame) -> tuple[Any, ...]:
+        """What the datagram would carry: target and the integer payload (floats that round to
+        the same integers are the same command)."""
+        if self.protocol == MANUAL_CONTROL:
+            p = manual_control_payload(frame)
+        else:
+            p = rc_override_payload(frame, self.rc_map)
+        return (self._target, tuple(sorted(p.items())), p)
 
     def stop_sending(self) -> None:
         """No stick datagram leaves after this returns (deferred, keepalive, fixed ticks
@@ -290,9 +341,11 @@ class MavlinkLink:
                             self._latencies.append(t_sent - frame.t_event_ns)
             if not sent and not keepalive:
                 self._stopped += 1
-        if sent:
-            with self._cond:
+        with self._cond:
+            if sent:
                 self._schedule.sent(frame, gen)
+            elif not keepalive and gen == self._schedule.gen:
+                self._schedule.last_key = None  # not on the wire: the next frame must go out
         if keepalive:
             return
         if sent:
@@ -323,6 +376,7 @@ class MavlinkLink:
             return False
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
+        self._tx_bytes.append((time.monotonic_ns(), len(buf)))
         return True
 
     def _report(self, result: FrameResult) -> None:
@@ -352,6 +406,8 @@ class MavlinkLink:
                 self._send_heartbeat()
                 self._next_heartbeat_ns = now + int(HEARTBEAT_PERIOD_S * 1e9)
             self._commands.service(now)
+            for entry in self._chunks.expire(now):
+                self._add_statustext(entry)
             self._check_link(now)
             with self._cond:
                 wake = self._schedule.wake_ns(now, max_wait_ns)
@@ -520,11 +576,18 @@ class MavlinkLink:
             state = self._vehicle
         if came_up:
             self._emit("link_up", state)
+            if self.initial_mode and not self._initial_mode_asked:
+                self._initial_mode_asked = True
+                self._ask_initial_mode(state)
         if not state.armed:
             self._commands.on_disarmed(now)
 
     def _on_statustext(self, msg: Any, now: int) -> None:
-        entry = statustext_entry(msg, now)
+        entry = self._chunks.add(msg, now)
+        if entry is not None:
+            self._add_statustext(entry)
+
+    def _add_statustext(self, entry: StatusText) -> None:
         with self._state_lock:
             self._statustexts.append(entry)
             self._vehicle = replace(self._vehicle, statustext=tuple(self._statustexts))
@@ -571,8 +634,22 @@ class MavlinkLink:
         if not self._vehicle_known:
             result = CommandResult(False, f"{verb}: no vehicle heartbeat yet, autopilot unknown")
             return self._commands.resolved("set_mode", result)
+        name = resolve_mode_name(name, state.autopilot)
+        verb = f"mode {name}"
         p1, p2, p3 = mode_params(name, state.autopilot, self._mav_type)
         return self._command("set_mode", verb, mavlink2.MAV_CMD_DO_SET_MODE, (p1, p2, p3))
+
+    def _ask_initial_mode(self, state: VehicleState) -> None:
+        """The mode asked for at start, once the heartbeat told the autopilot. The request is an
+        event ("mode_request", (asked name, resolved name)); the answer a "command_result"."""
+        asked = self.initial_mode or ""
+        try:
+            name = resolve_mode_name(asked, state.autopilot)
+            self._emit("mode_request", (asked, name))
+            self.set_mode(name)
+        except LinkError as exc:
+            result = CommandResult(False, f"mode {asked}: {exc}")
+            self._commands.resolved("set_mode", result)
 
     def _command(
         self,
@@ -620,6 +697,8 @@ class MavlinkLink:
         with self._send_lock:
             latencies = list(self._latencies)
             send_times = list(self._send_times)
+            tx_bytes = list(self._tx_bytes)
+            unchanged = self._unchanged
             counts = (
                 self._frames_sent,
                 self._keepalives,
@@ -630,6 +709,7 @@ class MavlinkLink:
         frames, keepalives, superseded, stopped, heartbeats = counts
         latencies.sort()
         recent = sum(1 for t in send_times if now - t <= 1_000_000_000)
+        recent_bytes = sum(n for t, n in tx_bytes if now - t <= 1_000_000_000)
         stats = LinkStats(
             frames_sent=frames,
             keepalives_sent=keepalives,
@@ -649,6 +729,10 @@ class MavlinkLink:
             signature_rejects=self._signature_rejects,
             acks_ignored=self._acks_ignored,
             spoofs_ignored=self._spoofs_ignored,
+            frames_unchanged=unchanged,
+            rate_cap_hz=float(self.policy.rate_cap_hz or 0.0),
+            bytes_per_s=float(recent_bytes),
+            budget_bytes_per_s=self.budget_bytes_per_s,
         )
         self._stats_cache = (now, stats)
         return stats

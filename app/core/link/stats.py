@@ -30,6 +30,10 @@ class LinkStats:
     signature_rejects: int = 0  # messages dropped for a missing or bad signature
     acks_ignored: int = 0  # COMMAND_ACKs not addressed to us (another GCS behind a router)
     spoofs_ignored: int = 0  # vehicle-id messages from an address that is not the vehicle's
+    frames_unchanged: int = 0  # submitted frames with the same integers as the last datagram
+    rate_cap_hz: float = 0.0  # the cap in force (automatic on serial: from the radio budget)
+    bytes_per_s: float = 0.0  # everything we sent in the last second
+    budget_bytes_per_s: float | None = None  # serial: what we allow ourselves; None: no budget
 
 
 def percentile_ms(sorted_ns: list[int], q: float) -> float | None:

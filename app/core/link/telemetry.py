@@ -7,7 +7,9 @@ state lock and decides which sender to believe."""
 from __future__ import annotations
 
 import re
+import threading
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink import mavutil
@@ -127,14 +129,69 @@ STATE_UPDATES: dict[str, Callable[[Any, VehicleState, int], dict[str, Any]]] = {
 }
 
 
-def statustext_text(msg: Any) -> str:
-    """The text of a STATUSTEXT, decoded and stripped of its NUL padding."""
+STATUSTEXT_LEN = 50  # characters in one STATUSTEXT
+CHUNK_TIMEOUT_NS = 1_000_000_000  # a long text whose last chunk is lost is shown as it arrived
+
+
+@dataclass(slots=True)
+class _Chunks:
+    severity: int
+    t_first_ns: int
+    parts: dict[int, str] = field(default_factory=dict)
+    last_seq: int | None = None  # the chunk that ended the text (shorter than 50 characters)
+
+
+class StatusTextAssembler:
+    """MAVLink 2 STATUSTEXT chunks (`id`, `chunk_seq`) back into one text.
+
+    `id == 0`: a text on its own. Otherwise chunks of one id are kept until the chunk that ends
+    the text (a NUL in the field, i.e. fewer than 50 characters) and all before it arrived; if the
+    end does not come within CHUNK_TIMEOUT_NS, what arrived is released (in order) by expire().
+    Thread-safe: add() runs on the receive thread, expire() on the timer thread."""
+
+    def __init__(self, timeout_ns: int = CHUNK_TIMEOUT_NS) -> None:
+        self._timeout_ns = timeout_ns
+        self._lock = threading.Lock()
+        self._open: dict[tuple[int, int, int], _Chunks] = {}
+
+    def add(self, msg: Any, now: int) -> StatusText | None:
+        """The whole text when this message completes one, else None."""
+        text = _raw_text(msg)
+        text_id = int(getattr(msg, "id", 0) or 0)
+        if text_id == 0:
+            return StatusText(now, int(msg.severity), text.strip())
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), text_id)
+        seq = int(getattr(msg, "chunk_seq", 0) or 0)
+        with self._lock:
+            chunks = self._open.get(key)
+            if chunks is None:
+                chunks = self._open[key] = _Chunks(int(msg.severity), now)
+            chunks.parts[seq] = text
+            if len(text) < STATUSTEXT_LEN:
+                chunks.last_seq = seq
+            if chunks.last_seq is None or any(
+                n not in chunks.parts for n in range(chunks.last_seq + 1)
+            ):
+                return None
+            del self._open[key]
+        return _joined(chunks, now)
+
+    def expire(self, now: int) -> list[StatusText]:
+        """Texts whose end did not arrive in time, as far as they came."""
+        with self._lock:
+            late = [k for k, c in self._open.items() if now - c.t_first_ns >= self._timeout_ns]
+            done = [self._open.pop(k) for k in late]
+        return [_joined(chunks, now) for chunks in done]
+
+
+def _joined(chunks: _Chunks, now: int) -> StatusText:
+    text = "".join(chunks.parts[n] for n in sorted(chunks.parts))
+    return StatusText(now, chunks.severity, text.strip())
+
+
+def _raw_text(msg: Any) -> str:
     text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
-    return text.rstrip("\x00").strip()
-
-
-def statustext_entry(msg: Any, now: int) -> StatusText:
-    return StatusText(now, int(msg.severity), statustext_text(msg))
+    return text.split("\x00", 1)[0]
 
 
 def statustext_detail(text: str) -> str:
@@ -143,6 +200,25 @@ def statustext_detail(text: str) -> str:
     if len(detail) > 1 and detail[0].isupper() and not detail[1].isupper():
         detail = detail[0].lower() + detail[1:]
     return detail
+
+
+MANUAL_THROTTLE = "manual-throttle"
+# The pilot's sticks set the throttle directly, attitude is stabilised: what the demo circuit
+# (and a pilot used to a plain quad) expects. PX4's default Position mode holds altitude instead.
+_MANUAL_THROTTLE_MODES = {"px4": "STABILIZED", "ardupilot": "STABILIZE"}
+
+
+def resolve_mode_name(name: str, autopilot: str) -> str:
+    """A mode name for this autopilot: "manual-throttle" -> PX4 STABILIZED / ArduPilot STABILIZE;
+    any other name as given (upper case). Raises LinkError when the alias has no mode here."""
+    if name.strip().lower() != MANUAL_THROTTLE:
+        return name.strip().upper()
+    mode = _MANUAL_THROTTLE_MODES.get(autopilot)
+    if mode is None:
+        raise LinkError(
+            f"no manual-throttle mode known for autopilot {autopilot!r}: give a mode name"
+        )
+    return mode
 
 
 def px4_mode_names() -> list[str]:
