@@ -135,10 +135,14 @@ def test_busy_gui_does_not_delay_datagrams(window, qtbot):
 
     def busy_slot() -> None:
         counts["before"] = core.sim_vehicle.counters.manual_control
-        sent_before = core.snapshot().link.frames_sent
+        # Frames the input thread handed to the link: sent, or unchanged on the wire (at rest
+        # the demo's sticks round to the same integers and only the keepalive goes out).
+        link = core.snapshot().link
+        sent_before = link.frames_sent + link.frames_unchanged
         time.sleep(0.2)  # the GUI thread is stuck in a slot
         counts["after"] = core.sim_vehicle.counters.manual_control
-        counts["sent"] = core.snapshot().link.frames_sent - sent_before
+        link = core.snapshot().link
+        counts["sent"] = link.frames_sent + link.frames_unchanged - sent_before
 
     QTimer.singleShot(0, busy_slot)
     qtbot.waitUntil(lambda: "after" in counts, timeout=2000)

@@ -208,7 +208,9 @@ class FrameResult:
     """What became of one submitted ControlFrame. The link reports exactly one per submit().
 
     `outcome`: "sent" (went on the wire, `t_sent_ns` set), "superseded" (a newer frame replaced
-    it before its rate-cap deadline), "stopped" (sending was stopped before it went out).
+    it before its rate-cap deadline), "unchanged" (on-change: the same integers as the last
+    datagram, so nothing new went out; the keepalive repeats it), "stopped" (sending was stopped
+    before it went out).
     `payload`: MANUAL_CONTROL {"x","y","z","r","buttons"} or RC override {"ch1".."ch8"} (PWM µs)."""
 
     frame: ControlFrame
