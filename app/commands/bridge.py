@@ -213,7 +213,37 @@ def run(args: argparse.Namespace) -> int:
         signing_key_file=args.signing_key,
         mode="manual-throttle" if demo_mode else args.mode,
     )
+    # Events arrive on the input and link threads; they only queue a line. The main thread
+    # prints, so a slow or paused stdout never holds up the control path.
+    messages: queue.SimpleQueue[str] = queue.SimpleQueue()
+    devices_listed = threading.Event()  # devices found at start are listed once, not as events
+
+    def on_event(kind, payload):
+        if args.quiet:
+            return
+        if kind == "mode_request":
+            messages.put(_mode_note(payload, demo_mode))
+        elif kind in (
+            "statustext",
+            "command_result",
+            "log_error",
+            "transition",
+            "link_lost",
+            "link_up",
+        ):
+            messages.put(f"bridge: {kind}: {_describe(payload)}")
+        elif kind == "device" and devices_listed.is_set():
+            messages.put(f"bridge: device {payload.kind}: {payload.device_id}")
+
+    def print_messages() -> None:
+        while True:
+            try:
+                print(messages.get_nowait(), flush=True)
+            except queue.Empty:
+                return
+
     core = CockpitCore(config)
+    core.add_listener(on_event)  # before start: the first events come within milliseconds
     try:
         core.start()
     except CoreError as exc:
@@ -234,42 +264,6 @@ def run(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
         signal.signal(sig, on_signal)
 
-    # Events arrive on the input and link threads; they only queue a line. The main thread
-    # prints, so a slow or paused stdout never holds up the control path.
-    messages: queue.SimpleQueue[str] = queue.SimpleQueue()
-
-    def on_event(kind, payload):
-        if args.quiet:
-            return
-        if kind == "mode_request":
-            _asked, name = payload
-            if demo_mode:
-                messages.put(
-                    f"bridge: demo pilot flies a manual-throttle circuit: asking the vehicle "
-                    f"for {name}"
-                )
-            else:
-                messages.put(f"bridge: asking the vehicle for mode {name}")
-        elif kind in (
-            "statustext",
-            "command_result",
-            "log_error",
-            "transition",
-            "link_lost",
-            "link_up",
-        ):
-            messages.put(f"bridge: {kind}: {_describe(payload)}")
-        elif kind == "device":
-            messages.put(f"bridge: device {payload.kind}: {payload.device_id}")
-
-    def print_messages() -> None:
-        while True:
-            try:
-                print(messages.get_nowait(), flush=True)
-            except queue.Empty:
-                return
-
-    core.add_listener(on_event)
     if not args.quiet:
         for note in core.startup_notes:
             print(f"bridge: {note}", flush=True)
@@ -281,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
                 f"{device.info.kind.value}) profile {device.profile_name!r}: {roles}",
                 flush=True,
             )
+    devices_listed.set()
     input_thread = threading.Thread(target=core.run_input, args=(stop,), name="input")
     input_thread.start()
     started = time.monotonic()
@@ -321,6 +316,14 @@ def run(args: argparse.Namespace) -> int:
             if status is not None and status.path:
                 print(f"bridge: session log {status.path} ({status.rows_written} rows)")
     return exit_code
+
+
+def _mode_note(request: tuple[str, str], demo_mode: bool) -> str:
+    """The line telling which mode the bridge asked for (request: asked name, autopilot's)."""
+    name = request[1]
+    if demo_mode:
+        return f"bridge: demo pilot flies a manual-throttle circuit: asking the vehicle for {name}"
+    return f"bridge: asking the vehicle for mode {name}"
 
 
 def _wait_for_vehicle(core, timeout_s: float, stop: threading.Event) -> bool:

@@ -119,8 +119,9 @@ def sim():
 @pytest.fixture
 def sim_link(sim):
     events: list[tuple[str, object]] = []
-    link = make_link(sim.address[1])
-    link.add_listener(lambda kind, detail: events.append((kind, detail)))
+    link = MavlinkLink(f"udpout:127.0.0.1:{sim.address[1]}")
+    link.add_listener(lambda kind, detail: events.append((kind, detail)))  # before any event
+    link.start()
     assert wait_for(lambda: link.vehicle().link_up), "vehicle not found"
     yield sim, link, events
     link.close()

@@ -126,6 +126,9 @@ class MavlinkLink:
         self._on_result = on_result
         self.initial_mode = initial_mode
         self._initial_mode_asked = False
+        # (asked name, the autopilot's name) once the initial mode was requested, for callers
+        # that attach their listener after start() and missed the "mode_request" event.
+        self.mode_request: tuple[str, str] | None = None
         self._lost_after_ns = int(link_lost_after_s * 1e9)
 
         self._conn: Any = None
@@ -645,6 +648,7 @@ class MavlinkLink:
         asked = self.initial_mode or ""
         try:
             name = resolve_mode_name(asked, state.autopilot)
+            self.mode_request = (asked, name)
             self._emit("mode_request", (asked, name))
             self.set_mode(name)
         except LinkError as exc:
