@@ -304,3 +304,25 @@ def test_log_then_analyze_then_replay(tmp_path):
     out, err = replay.communicate(timeout=60)
     assert replay.returncode == 0, err
     assert re.search(r"device log:.*profile .*: .*roll", out), out
+
+
+def test_status_line_shows_the_radio_budget_on_serial():
+    from types import SimpleNamespace
+
+    from app.commands.bridge import _status_line
+    from app.core.link import LinkStats
+    from app.core.types import SafetyState, VehicleState
+
+    def line(stats):
+        snap = SimpleNamespace(
+            link=stats,
+            vehicle=VehicleState(),
+            frame=None,
+            safety_reason="",
+            safety_state=SafetyState.DISENGAGED,
+        )
+        return _status_line(SimpleNamespace(snapshot=lambda: snap), time.monotonic())
+
+    serial = LinkStats(bytes_per_s=2206.0, budget_bytes_per_s=2880.0)
+    assert "radio 2206/2880 B/s" in line(serial)
+    assert "radio" not in line(LinkStats(bytes_per_s=1100.0))
