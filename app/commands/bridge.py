@@ -87,9 +87,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--rate-cap",
         type=rate_hz,
-        default=250.0,
+        default=None,
         metavar="HZ",
-        help="on-change: at most this many datagrams a second (default 250)",
+        help="on-change: at most this many datagrams a second (default 250; on a serial radio "
+        "link what fits half of its bytes per second)",
     )
     p.add_argument(
         "--keepalive",
@@ -139,6 +140,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         metavar="FILE",
         help="motion cueing / platform configuration (JSON)",
+    )
+    p.add_argument(
+        "--mode",
+        metavar="NAME",
+        help="flight mode to ask for once the vehicle is known: PX4 POSCTL, ALTCTL, STABILIZED, "
+        "MANUAL, ACRO...; ArduPilot STABILIZE, ALT_HOLD, LOITER...; or manual-throttle "
+        "(STABILIZED / STABILIZE). Default with --source demo: manual-throttle",
+    )
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing: FILE holds 32 raw bytes or a passphrase (SHA-256, as MAVProxy's "
+        "'signing setup'); sends signed, ignores unsigned or badly signed messages",
     )
     p.add_argument("--quiet", action="store_true", help="no status lines")
     p.set_defaults(func=run)
@@ -217,9 +232,12 @@ def _status_line(core, started: float) -> str:
     detail = f" | {control.estop_detail}" if control.estop_detail else ""
     if control.alarm and control.alarm not in ("ESTOP",):
         detail += f" | {control.alarm}: {control.next_step}"
+    radio = ""
+    if link and link.budget_bytes_per_s:
+        radio = f" | radio {link.bytes_per_s:.0f}/{link.budget_bytes_per_s:.0f} B/s"
     return (
         f"[{time.monotonic() - started:6.1f}s] {snap.safety_state.value}{reason} | send {rate} "
-        f"{lat} | {sticks} | {vehicle}{detail}"
+        f"{lat}{radio} | {sticks} | {vehicle}{detail}"
     )
 
 
@@ -229,8 +247,18 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.system_id < 256 or not 0 < args.component_id < 256:
         print("bridge: --system-id and --component-id must be 1..255", file=sys.stderr)
         return 2
+    if args.signing_key is not None and args.mavlink is None:
+        print(
+            "bridge: --signing-key needs --mavlink: the built-in simulated vehicle does not sign",
+            file=sys.stderr,
+        )
+        return 2
+    sources = args.source or ["demo"]
+    # The demo pilot flies a manual-throttle circuit; PX4's default Position mode would hold
+    # altitude and the circuit would barely climb.
+    demo_mode = args.mode is None and "demo" in sources
     config = CoreConfig(
-        sources=args.source or ["demo"],
+        sources=sources,
         mavlink=args.mavlink,
         protocol=args.protocol,
         send_mode=args.send_mode,
@@ -248,18 +276,51 @@ def run(args: argparse.Namespace) -> int:
         motion_config=args.motion_config,
         auto_engage=args.engage,
         auto_arm=args.arm,
+        signing_key_file=args.signing_key,
+        mode="manual-throttle" if demo_mode else args.mode,
     )
     signals = SignalPipe()  # before the (slow) start: a SIGTERM now also exits cleanly
     try:
-        return _run(args, config, signals)
+        return _run(args, config, signals, demo_mode)
     finally:
         signals.close()
 
 
-def _run(args: argparse.Namespace, config, signals: SignalPipe) -> int:
+def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool) -> int:
     from app.core.engine import CockpitCore, CoreError
 
+    # Events arrive on the input and link threads; they only queue a line. The main thread
+    # prints, so a slow or paused stdout never holds up the control path.
+    messages: queue.SimpleQueue[str] = queue.SimpleQueue()
+    devices_listed = threading.Event()  # devices found at start are listed once, not as events
+
+    def on_event(kind, payload):
+        if args.quiet:
+            return
+        if kind == "mode_request":
+            messages.put(_mode_note(payload, demo_mode))
+        elif kind in (
+            "notice",
+            "statustext",
+            "command_result",
+            "log_error",
+            "transition",
+            "link_lost",
+            "link_up",
+        ):
+            messages.put(f"bridge: {kind}: {_describe(payload)}")
+        elif kind == "device" and devices_listed.is_set():
+            messages.put(f"bridge: device {payload.kind}: {payload.device_id}")
+
+    def print_messages() -> None:
+        while True:
+            try:
+                print(messages.get_nowait(), flush=True)
+            except queue.Empty:
+                return
+
     core = CockpitCore(config)
+    core.add_listener(on_event)  # before start: the first events come within milliseconds
     try:
         core.start()
     except CoreError as exc:
@@ -280,34 +341,6 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe) -> int:
                 stop.set()
                 core.wake()
 
-    # Events arrive on the input and link threads; they only queue a line. The main thread
-    # prints, so a slow or paused stdout never holds up the control path.
-    messages: queue.SimpleQueue[str] = queue.SimpleQueue()
-
-    def on_event(kind, payload):
-        if args.quiet:
-            return
-        if kind in (
-            "notice",
-            "statustext",
-            "command_result",
-            "log_error",
-            "transition",
-            "link_lost",
-            "link_up",
-        ):
-            messages.put(f"bridge: {kind}: {_describe(payload)}")
-        elif kind == "device":
-            messages.put(f"bridge: device {payload.kind}: {payload.device_id}")
-
-    def print_messages() -> None:
-        while True:
-            try:
-                print(messages.get_nowait(), flush=True)
-            except queue.Empty:
-                return
-
-    core.add_listener(on_event)
     if not args.quiet:
         for note in core.startup_notes:
             print(f"bridge: {note}", flush=True)
@@ -324,6 +357,7 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe) -> int:
                 f"{device.info.kind.value}) profile {device.profile_name!r}: {roles}",
                 flush=True,
             )
+    devices_listed.set()
     input_thread = threading.Thread(target=core.run_input, args=(stop,), name="input")
     input_thread.start()
     started = time.monotonic()
@@ -366,6 +400,14 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe) -> int:
     return exit_code
 
 
+def _mode_note(request: tuple[str, str], demo_mode: bool) -> str:
+    """The line telling which mode the bridge asked for (request: asked name, autopilot's)."""
+    name = request[1]
+    if demo_mode:
+        return f"bridge: demo pilot flies a manual-throttle circuit: asking the vehicle for {name}"
+    return f"bridge: asking the vehicle for mode {name}"
+
+
 def _wait_for_vehicle(core, timeout_s: float, stop: threading.Event, wait) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not stop.is_set():
@@ -386,5 +428,7 @@ def _describe(payload) -> str:
     if isinstance(payload, tuple) and len(payload) == 3:
         old, new, reason = payload
         return f"{getattr(old, 'value', old)} -> {getattr(new, 'value', new)}: {reason}"
+    if isinstance(payload, tuple) and len(payload) == 2 and hasattr(payload[1], "text"):
+        return str(payload[1].text)  # command_result: (name, CommandResult)
     text = getattr(payload, "text", None)
     return str(text if text is not None else payload)
