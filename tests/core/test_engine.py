@@ -280,6 +280,8 @@ def test_auto_arm_never_re_arms_after_another_ground_station_disarmed():
         c.send(c.stick, x=512, y=512, rz=128, throttle=255)
         c.send(c.pedals, z=512)
         assert wait_until(lambda: c.vehicle.armed, 5.0), c.core.snapshot().control
+        # Flying armed as the cockpit sees it (its heartbeat said so), then the other GCS acts.
+        assert wait_until(lambda: c.core.link.vehicle().armed, 5.0)
         gcs = second_gcs(c.core)
         try:
             gcs.mav.command_long_send(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)  # plain disarm

@@ -664,3 +664,24 @@ def test_speaks_as_ardupilot_when_asked():
     finally:
         gcs.close()
         vehicle.stop()
+
+
+def test_an_arm_or_disarm_is_in_a_heartbeat_at_once_not_at_the_next_1_hz_one(sim, gcs):
+    """The cockpit's ARMED label reads the heartbeat: a change of armed state must not wait up
+    to a second for the next periodic one (the heartbeat period stays 1 s otherwise)."""
+    gcs.collect(1.2, until=lambda m: m.get_type() == "HEARTBEAT")  # just after a periodic one
+    for arm, flag in ((1, True), (0, False)):
+        command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, arm)
+        t0 = time.monotonic()
+        found = gcs.collect(
+            0.9,
+            until=lambda m, flag=flag: m.get_type() == "HEARTBEAT"
+            and bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) == flag,
+        )
+        beats = [
+            m
+            for m in of_type(found, "HEARTBEAT")
+            if bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) == flag
+        ]
+        assert beats, f"no heartbeat showing armed={flag} within 0.9 s"
+        assert time.monotonic() - t0 < 0.5

@@ -172,6 +172,7 @@ class SimVehicle:
         self._stop = threading.Event()
         self._intervals = dict(_DEFAULT_INTERVALS_S)
         self._next_due: dict[str, float] = {}
+        self._armed_sent = False
         self._t0 = 0.0
         self._text_ids = itertools.cycle(range(1, 65536))  # STATUSTEXT chunk ids, 0 = unchunked
         self._mode_number: int | None = None  # ArduPilot: the number the GCS asked for
@@ -643,6 +644,12 @@ class SimVehicle:
         return int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
 
     def _telemetry(self, now: float) -> None:
+        state = self.state()
+        if state.armed != self._armed_sent:
+            # A change of armed state goes out in a heartbeat at once, not at the next 1 Hz
+            # one, so the cockpit's ARMED label follows an arm or disarm within a tick.
+            self._armed_sent = state.armed
+            self._next_due["HEARTBEAT"] = 0.0
         due = []
         for name, interval in self._intervals.items():
             if interval <= 0:
@@ -652,7 +659,6 @@ class SimVehicle:
                 self._next_due[name] = now + interval
         if not due:
             return
-        state = self.state()
         boot_ms = self._boot_ms()
         mav = self._conn.mav
         for name in due:
