@@ -36,7 +36,13 @@ from app.core.link.payload import (
 from app.core.link.send_policy import SEND_MODES, SendPolicy
 from app.core.link.signing import key_from_bytes, read_signing_key
 from app.core.link.stats import LinkStats
-from app.core.link.telemetry import mode_params, px4_mode_names, statustext_detail
+from app.core.link.telemetry import (
+    MANUAL_THROTTLE,
+    mode_names,
+    mode_params,
+    px4_mode_names,
+    statustext_detail,
+)
 
 __all__ = [
     "DEFAULT_TARGET_COMPONENT",
@@ -45,6 +51,7 @@ __all__ = [
     "HEARTBEAT_PERIOD_S",
     "LINK_LOST_AFTER_S",
     "MANUAL_CONTROL",
+    "MANUAL_THROTTLE",
     "PROTOCOLS",
     "RC_OVERRIDE",
     "SEND_MODES",
@@ -58,6 +65,7 @@ __all__ = [
     "is_serial",
     "key_from_bytes",
     "manual_control_payload",
+    "mode_names",
     "mode_params",
     "open_mavlink2",
     "parse_connection",

@@ -57,6 +57,7 @@ from app.core.link.telemetry import (
     StatusTextAssembler,
     heartbeat_changes,
     is_vehicle_heartbeat,
+    mode_names,
     mode_params,
     resolve_mode_name,
 )
@@ -641,6 +642,12 @@ class MavlinkLink:
         verb = f"mode {name}"
         p1, p2, p3 = mode_params(name, state.autopilot, self._mav_type)
         return self._command("set_mode", verb, mavlink2.MAV_CMD_DO_SET_MODE, (p1, p2, p3))
+
+    def mode_names(self) -> list[str]:
+        """The mode names this vehicle's autopilot and type accept ([] before a heartbeat)."""
+        if not self._vehicle_known:
+            return []
+        return mode_names(self._vehicle.autopilot, self._mav_type)
 
     def _ask_initial_mode(self, state: VehicleState) -> None:
         """The mode asked for at start, once the heartbeat told the autopilot. The request is an

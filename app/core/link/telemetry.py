@@ -225,6 +225,23 @@ def px4_mode_names() -> list[str]:
     return sorted(mavutil.px4_map)
 
 
+_PX4_AUTO_MAIN_MODE = 4  # PX4's AUTO main mode: its sub-modes are named AUTO.LAND, AUTO.RTL...
+
+
+def mode_names(autopilot: str, mav_type: int = mavlink2.MAV_TYPE_QUADROTOR) -> list[str]:
+    """The flight-mode names `mode_params` accepts for this autopilot (PX4's AUTO sub-modes as
+    AUTO.NAME, as PX4 shows them); ArduPilot's by vehicle type; [] when the autopilot is not
+    known yet. The "manual-throttle" alias is not in the list (it resolves to one of these)."""
+    if autopilot == "px4":
+        return sorted(
+            f"AUTO.{key}" if entry[1] == _PX4_AUTO_MAIN_MODE else key
+            for key, entry in mavutil.px4_map.items()
+        )
+    if autopilot == "ardupilot":
+        return sorted(mavutil.mode_mapping_byname(mav_type) or {})
+    return []
+
+
 def mode_params(name: str, autopilot: str, mav_type: int) -> tuple[float, float, float]:
     """MAV_CMD_DO_SET_MODE params 1..3 for a mode name. Raises LinkError listing valid names."""
     key = name.strip().upper()
@@ -232,7 +249,7 @@ def mode_params(name: str, autopilot: str, mav_type: int) -> tuple[float, float,
         key = key.removeprefix("AUTO.")
         entry = mavutil.px4_map.get(key)
         if entry is None:
-            raise LinkError(f"PX4 has no mode {name!r}: use one of {', '.join(px4_mode_names())}")
+            raise LinkError(f"PX4 has no mode {name!r}: use one of {', '.join(mode_names('px4'))}")
         base, main, sub = entry
         return float(base), float(main), float(sub)
     mapping = mavutil.mode_mapping_byname(mav_type) or {}
