@@ -29,7 +29,7 @@ class PedalView(QWidget):
         self._yaw = 0.0
         self._brakes = (0.0, 0.0)
         self._has_brakes = False
-        self.setMinimumSize(150, 120)
+        self.setMinimumSize(150, 96)  # as short as the stick view beside it (1024x600)
         self.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Preferred)
         self.setAccessibleName("rudder pedals")
 

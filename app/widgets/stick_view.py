@@ -25,7 +25,9 @@ class StickView(QWidget):
         self._pitch = 0.0
         self._dead_roll = 0.0
         self._dead_pitch = 0.0
-        self.setMinimumSize(150, 150)
+        # 96 px tall: the compact Controls tab at 1024x600 fits six bars and the stick with a
+        # three-line banner reason above it.
+        self.setMinimumSize(150, 96)
         self.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Preferred)
         self.setAccessibleName("stick position")
 
