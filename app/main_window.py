@@ -85,6 +85,12 @@ NO_CORE_STATE = "NO CONTROL CORE"
 # A core just started has no input loop for a moment: not "dead" within this grace.
 CORE_START_GRACE_S = 2.0
 ESTOP_SENT_TEXT = "E-STOP sent: waiting for the vehicle to confirm disarm"
+# With the demo pilot and no mode chosen, as the bridge does: its circuit needs the sticks'
+# throttle (PX4's default Position mode holds altitude instead, so it climbed only 3-4 m).
+DEMO_MODE_TEXT = (
+    "demo pilot: asking the vehicle for its manual-throttle mode (PX4 STABILIZED / ArduPilot "
+    "STABILIZE); choose another under Connections → Mode at connect"
+)
 BLANK = "—"
 
 
@@ -158,14 +164,10 @@ def _connection_error(url: str) -> str:
     """What is wrong with a MAVLink URL, in words ("" = fine or empty: the built-in vehicle)."""
     if not url or not url.strip():
         return ""
-    from app.core import link
+    from app.core.link import validate_connection
 
-    check = getattr(link, "validate_connection", None) or link.parse_connection
-    try:
-        check(url.strip())
-    except ValueError as exc:
-        return str(exc)
-    return ""
+    # Pure: it opens nothing, and returns the problem in words (None = it can be tried).
+    return validate_connection(url.strip()) or ""
 
 
 def _default_core_factory(config: Any) -> Any:
@@ -272,6 +274,8 @@ class MainWindow(QMainWindow):
 
         self.connections = ConnectionsPanel(self.settings)
         self.connections.apply_requested.connect(self.apply_connection)
+        self.connections.mode_requested.connect(self.set_flight_mode)
+        self._mode_names_key: tuple = ()
         self.log_panel = LogPanel(self._log_folder())
         self.log_panel.folder_changed.connect(self._log_folder_chosen)
         self.log_panel.start_requested.connect(self.start_log)
@@ -592,14 +596,22 @@ class MainWindow(QMainWindow):
         motion_out = (o.motion_out if o.motion_out is not None else s.motion_out).strip()
         motion_text = o.motion_config if o.motion_config is not None else s.motion_config
         motion_config = replace(s, motion_config=motion_text).motion_config_path()
+        mode = s.mode.strip() or None
+        demo_mode = mode is None and "demo" in self._sources
+        if demo_mode:
+            from app.core.link import MANUAL_THROTTLE
+
+            mode = MANUAL_THROTTLE
         config = CoreConfig(
             sources=list(self._sources),
             mavlink=mavlink or None,
             protocol=s.protocol,
             send_mode=s.send_mode,
-            rate_cap_hz=s.rate_cap_hz,
+            rate_cap_hz=s.rate_cap_hz,  # None: the link's automatic cap (radio budget)
             keepalive_hz=s.keepalive_hz,
             fixed_hz=s.fixed_hz,
+            signing_key_file=s.signing_key_path() if mavlink else None,
+            mode=mode,
             log_dir=self.options.log_dir,
             motion_out=motion_out or None,
             motion_config=motion_config,
@@ -651,9 +663,10 @@ class MainWindow(QMainWindow):
         self.input_thread.start()
         self.tuning.set_core(core)
         self.timer.start()
-        self.statusBar().showMessage(
-            f"connected to {core.link_url or 'the built-in vehicle'}", STATUS_MESSAGE_MS
-        )
+        connected = f"connected to {core.link_url or 'the built-in vehicle'}"
+        if demo_mode:
+            connected += f"; {DEMO_MODE_TEXT}"
+        self.statusBar().showMessage(connected, STATUS_MESSAGE_MS)
         self.core_started.emit()
         if not core.snapshot().devices:
             self._no_devices(core, config)
@@ -737,7 +750,13 @@ class MainWindow(QMainWindow):
         """Connect with the new settings; they are saved only once the new connection came
         up. A bad URL is refused before the running connection is touched; a connection that
         fails to start brings the previous one back, and the reason is shown."""
-        url_error = _connection_error(settings.mavlink)
+        # The signing key: none with the built-in vehicle (it does not sign), and one that reads.
+        key_errors = [p for p in settings.problems() if p.startswith("signing_key_file")]
+        url_error = (
+            _connection_error(settings.mavlink)
+            or "".join(key_errors[:1])
+            or settings.signing_key_problem()
+        )
         if url_error:
             self.connections.set_status(f"not applied: {url_error}")
             self.statusBar().showMessage(f"connection not applied: {url_error}", STATUS_MESSAGE_MS)
@@ -796,6 +815,17 @@ class MainWindow(QMainWindow):
         if status == "refused":
             self.statusBar().showMessage(f"engage refused: {reason}", STATUS_MESSAGE_MS)
 
+    def set_flight_mode(self, name: str) -> None:
+        """Ask the vehicle for a flight mode now; its ack arrives as a "command_result"."""
+        if self.core is None or not self._core_alive(self.core):
+            text = f"mode {name}: NO CONTROL CORE, nothing was sent"
+        elif self.core.set_mode(name) is None:
+            return  # refused before sending: the core emitted the reason as a command_result
+        else:
+            text = f"mode {name.upper()} asked: waiting for the vehicle's answer"
+        self.connections.set_mode_status(text)
+        self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
+
     def set_motion_preset(self, name: str) -> None:
         if self.core is None:
             return
@@ -847,6 +877,15 @@ class MainWindow(QMainWindow):
             if isinstance(payload, tuple) and payload and payload[0] == "force_disarm":
                 return  # an ack is no proof (any GCS's, or spoofed): the heartbeat says it
             self.statusBar().showMessage(_command_text(payload), STATUS_MESSAGE_MS)
+            if isinstance(payload, tuple) and payload[0] == "set_mode":
+                self.connections.set_mode_status(str(getattr(payload[1], "text", payload[1])))
+            elif isinstance(payload, str):  # a refusal before sending (unknown mode name)
+                self.connections.set_mode_status(payload)
+        elif kind == "mode_request" and isinstance(payload, tuple) and len(payload) == 2:
+            asked, name = payload
+            text = f"asking the vehicle for mode {name}" + (f" ({asked})" if asked != name else "")
+            self.connections.set_mode_status(text)
+            self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
         elif kind == "log_error":
             self.statusBar().showMessage(f"session log: {payload}", STATUS_MESSAGE_MS)
         elif kind == "notice":  # the authority's refusals, said when they change
@@ -963,6 +1002,7 @@ class MainWindow(QMainWindow):
         if control is not None:
             self._show_control(control)
         self.vehicle.set_vehicle(snap.vehicle)
+        self._refresh_mode_names(core, snap.vehicle)
         stats = snap.link
         if stats is not None:
             self.link.set_values(
@@ -991,6 +1031,17 @@ class MainWindow(QMainWindow):
                 self.motion_panel.update_snapshot(snap.motion)
         if self.refresh_count % PLOT_DIVIDER == 1:
             self.tuning.refresh(snap)
+
+    def _refresh_mode_names(self, core: Any, vehicle: Any) -> None:
+        """The mode combos list the names of the vehicle's autopilot (the link's tables), once
+        its heartbeat said which; looked up only when the vehicle changes."""
+        key = (id(core), vehicle.autopilot, vehicle.system_id)
+        if key == self._mode_names_key:
+            return
+        self._mode_names_key = key
+        link = getattr(core, "link", None)
+        names = getattr(link, "mode_names", None)
+        self.connections.set_mode_names(list(names()) if callable(names) else [])
 
     # ------------------------------------------------------------------ the authority's view
     def _core_alive(self, core: Any) -> bool:

@@ -1,5 +1,6 @@
-"""GUI settings remembered between runs: connection, output protocol, send policy, motion
-platform output, window state.
+"""GUI settings remembered between runs: connection, output protocol, send policy (rate cap
+None = the link's automatic cap), flight mode at connect, signing key file, motion platform
+output, window state.
 
 Stored as JSON in `app.core.xdg.config_dir() / "settings.json"`, written atomically (temp file in
 the same directory, fsync, rename) so a crash never leaves half a file. This module never
@@ -17,6 +18,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import stat
 import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -31,6 +34,11 @@ MAX_SETTINGS_DEPTH = 8
 SIM_VEHICLE = ""  # empty connection string = the built-in simulated vehicle on loopback
 PROTOCOLS: tuple[str, ...] = ("manual-control", "rc-override")
 SEND_MODES: tuple[str, ...] = ("on-change", "fixed")
+MAX_MODE_CHARS = 32
+# A mode name is one word of the autopilot's table (POSCTL, AUTO.LAND, ALT_HOLD) or the alias.
+_MODE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.-]*")
+MAX_KEY_FILE_BYTES = 4096  # 32 raw bytes or a passphrase: anything bigger is the wrong file
+NULLABLE_FLOATS = frozenset({"rate_cap_hz"})  # None = the link decides (automatic cap)
 
 
 @dataclass(slots=True)
@@ -40,7 +48,8 @@ class GuiSettings:
     mavlink: str = SIM_VEHICLE
     protocol: str = "manual-control"
     send_mode: str = "on-change"
-    rate_cap_hz: float = 250.0
+    # None = automatic: the link picks 250 Hz on a network link, the radio budget on serial.
+    rate_cap_hz: float | None = None
     keepalive_hz: float = 50.0
     fixed_hz: float = 25.0
     sources: list[str] = field(default_factory=lambda: ["evdev"])
@@ -51,6 +60,8 @@ class GuiSettings:
     motion_config: str = ""  # empty = the shipped default rig; else a motion config JSON file
     geometry: str = ""  # QMainWindow.saveGeometry() as hex, opaque here
     alarm_muted: bool = False  # the alarm tone off (the banner still flashes)
+    mode: str = ""  # flight mode asked for at connect; empty = leave the vehicle's mode
+    signing_key_file: str = ""  # MAVLink 2 signing key file; empty = unsigned
 
     def problems(self) -> list[str]:
         """Values that cannot work, as 'FIELD: what is wrong' lines (empty when all is fine)."""
@@ -61,7 +72,7 @@ class GuiSettings:
             found.append(f"send_mode: {self.send_mode!r} is not one of {', '.join(SEND_MODES)}")
         for name in ("rate_cap_hz", "keepalive_hz", "fixed_hz"):
             value = getattr(self, name)
-            if not 0.0 < value <= 1000.0:
+            if value is not None and not 0.0 < value <= 1000.0:
                 found.append(f"{name}: {value} Hz is outside 0..1000 Hz")
         if not 1.0 <= self.plot_seconds <= 120.0:
             found.append(f"plot_seconds: {self.plot_seconds} is outside 1..120 s")
@@ -70,6 +81,17 @@ class GuiSettings:
                 parse_sink_spec(self.motion_out)
             except (SinkError, ValueError) as exc:
                 found.append(f"motion_out: {exc}")
+        mode = self.mode.strip()
+        if mode and (len(mode) > MAX_MODE_CHARS or not _MODE_NAME.fullmatch(mode)):
+            found.append(
+                f"mode: {mode[:MAX_MODE_CHARS]!r} is not a flight-mode name (one word such as "
+                "POSCTL, ALT_HOLD or manual-throttle); leave it empty to keep the vehicle's mode"
+            )
+        if self.signing_key_file.strip() and not self.mavlink.strip():
+            found.append(
+                "signing_key_file: the built-in simulated vehicle does not sign its messages; "
+                "clear the signing key or give a MAVLink connection"
+            )
         config_path = self.motion_config_path()
         # is_regular_file never raises (a 300-character name is ENAMETOOLONG for stat).
         if config_path is not None and not untrusted.is_regular_file(config_path):
@@ -79,6 +101,40 @@ class GuiSettings:
                 "shipped default rig"
             )
         return found
+
+    def signing_key_path(self) -> Path | None:
+        """The signing key file as a path (`~` expanded); None = an unsigned link."""
+        text = self.signing_key_file.strip()
+        return Path(text).expanduser() if text else None
+
+    def signing_key_problem(self) -> str:
+        """Why the signing key file cannot be used ("" = no key, or one that reads). Reads the
+        file (at most MAX_KEY_FILE_BYTES), so it is asked on Apply, not on every load: a key
+        file that went missing is then the core's start-up error, never a silent unsigned
+        link."""
+        path = self.signing_key_path()
+        if path is None:
+            return ""
+        from app.core.link import LinkError, read_signing_key
+
+        where = untrusted.display_path(path)
+        try:
+            info = path.stat()
+        except (OSError, ValueError):
+            info = None  # missing or unreadable: the key reader below says so in its words
+        if info is not None and not stat.S_ISREG(info.st_mode):
+            # A FIFO or a device would block or never end: refused unread.
+            return f"signing_key_file: {where} is not a regular file; give the key file"
+        if info is not None and (size := info.st_size) > MAX_KEY_FILE_BYTES:
+            return (
+                f"signing_key_file: {where} is {size} bytes; a key file holds 32 raw bytes or "
+                "a passphrase"
+            )
+        try:
+            read_signing_key(path)
+        except LinkError as exc:
+            return f"signing_key_file: {exc}"
+        return ""
 
     def motion_config_path(self) -> Path | None:
         """The motion config file as a path (`~` expanded); None = the shipped default rig."""
@@ -115,18 +171,23 @@ def load_settings(path: Path | None = None) -> tuple[GuiSettings, list[str]]:
             continue
         value = data[f.name]
         default = getattr(defaults, f.name)
-        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        numeric = isinstance(default, float) or f.name in NULLABLE_FLOATS
+        if numeric and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
-        if isinstance(default, list):
+        if f.name in NULLABLE_FLOATS and value is None:
+            ok = True
+        elif f.name in NULLABLE_FLOATS:
+            ok = isinstance(value, float)
+        elif isinstance(default, list):
             ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
         elif isinstance(default, bool):
             ok = isinstance(value, bool)
         else:
             ok = isinstance(value, type(default)) and not isinstance(value, bool)
         if not ok:
+            expected = "a number or null" if f.name in NULLABLE_FLOATS else type(default).__name__
             problems.append(
-                f"{path}: {f.name}: expected {type(default).__name__}, got {value!r}; "
-                "using the default"
+                f"{path}: {f.name}: expected {expected}, got {value!r}; using the default"
             )
             continue
         values[f.name] = value

@@ -1,5 +1,8 @@
-"""Where the commands go: MAVLink connection string, output protocol, send policy, and where the
-motion platform's cues go (output spec and config file).
+"""Where the commands go: MAVLink connection string, output protocol, send policy, MAVLink 2
+signing key, flight mode at connect, and where the motion platform's cues go (output spec and
+config file). Also the live flight-mode control: the names come from the link package's tables
+for the vehicle's autopilot (`set_mode_names`); "Set mode" emits `mode_requested` and the
+window shows the vehicle's answer (`set_mode_status`).
 
 Edits a copy of `GuiSettings` and emits it on Apply; the main window saves it (app/settings.py)
 and reconnects. An empty connection string means the built-in simulated vehicle; an empty motion
@@ -18,6 +21,7 @@ from PySide6.QtWidgets import (
     QDoubleSpinBox,
     QFileDialog,
     QFormLayout,
+    QGroupBox,
     QHBoxLayout,
     QLabel,
     QLineEdit,
@@ -26,6 +30,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.core.link import MANUAL_THROTTLE
 from app.core.motion.sinks import SPEC_HELP
 from app.settings import PROTOCOLS, SEND_MODES, GuiSettings
 
@@ -34,6 +39,15 @@ CONNECTION_HINT = (
     "tcp:127.0.0.1:5760; serial: /dev/ttyACM0,57600"
 )
 MOTION_OUT_HINT = f"Empty = no motion platform. Otherwise {SPEC_HELP}."
+SIGNING_HINT = (
+    "MAVLink 2 signing key: a file with 32 raw bytes or a passphrase (MAVProxy's "
+    "`signing setup`). Empty = unsigned. The built-in vehicle does not sign."
+)
+CONNECT_MODE_HINT = (
+    "Flight mode asked for once the vehicle is known. Empty = leave the vehicle's mode "
+    "(the demo pilot then asks for manual-throttle: PX4 STABILIZED / ArduPilot STABILIZE)."
+)
+AUTO_RATE_TEXT = "auto"  # rate cap None: 250 Hz on a network link, the radio budget on serial
 MOTION_CONFIG_HINT = (
     "Motion cueing / platform configuration (JSON, see docs/motion-output.md). "
     "Empty = the shipped default rig (symmetric 6-DOF, moderate preset, MCMO packets)."
@@ -56,8 +70,25 @@ def _rate_box(value: float) -> QDoubleSpinBox:
     return box
 
 
+def _mode_items(names: list[str], *, leave: bool) -> list[str]:
+    # "" = leave the vehicle's mode (only at connect); the alias works on every known autopilot.
+    return ["", MANUAL_THROTTLE, *names] if leave else [MANUAL_THROTTLE, *names]
+
+
+def _mode_combo(text: str, *, leave: bool) -> QComboBox:
+    """Editable: the list is the vehicle's names once known, and any name may be typed (the
+    link refuses an unknown one and lists the valid names)."""
+    box = QComboBox()
+    box.setEditable(True)
+    box.setInsertPolicy(QComboBox.InsertPolicy.NoInsert)
+    box.addItems(_mode_items([], leave=leave))
+    box.setCurrentText(text)
+    return box
+
+
 class ConnectionsPanel(QWidget):
     apply_requested = Signal(object)  # GuiSettings
+    mode_requested = Signal(str)  # a flight-mode name (or "manual-throttle") to set now
 
     def __init__(self, settings: GuiSettings, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -71,7 +102,32 @@ class ConnectionsPanel(QWidget):
         self.send_mode = QComboBox()
         self.send_mode.addItems(list(SEND_MODES))
         self.send_mode.setCurrentText(settings.send_mode)
-        self.rate_cap = _rate_box(settings.rate_cap_hz)
+        self.rate_cap = _rate_box(0.0)
+        # 0 shows "auto": no cap chosen, the link picks it (a radio gets its byte budget).
+        self.rate_cap.setMinimum(0.0)
+        self.rate_cap.setSpecialValueText(AUTO_RATE_TEXT)
+        self.rate_cap.setValue(settings.rate_cap_hz or 0.0)
+        self.rate_cap.setToolTip(
+            "auto = 250 Hz on a network link, the radio's byte budget on a serial one"
+        )
+        self.signing_key = QLineEdit(settings.signing_key_file)
+        self.signing_key.setPlaceholderText("unsigned")
+        self.signing_key.setToolTip(SIGNING_HINT)
+        self.signing_browse = QPushButton("Browse…")
+        self.signing_browse.setToolTip("Pick a MAVLink 2 signing key file")
+        self.signing_browse.clicked.connect(self._browse_signing_key)
+        self.connect_mode = _mode_combo(settings.mode, leave=True)
+        self.connect_mode.lineEdit().setPlaceholderText("leave the vehicle's mode")
+        self.connect_mode.setToolTip(CONNECT_MODE_HINT)
+        self.flight_mode = _mode_combo("", leave=False)
+        self.flight_mode.lineEdit().setPlaceholderText("mode name")
+        self.set_mode_button = QPushButton("Set mode")
+        self.set_mode_button.setToolTip("Ask the vehicle for this flight mode now")
+        self.set_mode_button.clicked.connect(self._request_mode)
+        self.mode_status = QLabel("vehicle's answer: —")
+        self.mode_status.setObjectName("caption")
+        self.mode_status.setWordWrap(True)
+        self._mode_names: list[str] = []
         self.keepalive = _rate_box(settings.keepalive_hz)
         self.fixed = _rate_box(settings.fixed_hz)
         self.send_mode.currentTextChanged.connect(self._mode_changed)
@@ -96,6 +152,12 @@ class ConnectionsPanel(QWidget):
         form.addRow("Rate cap", self.rate_cap)
         form.addRow("Keepalive", self.keepalive)
         form.addRow("Fixed rate", self.fixed)
+        key_row = QHBoxLayout()
+        key_row.addWidget(self.signing_key, 1)
+        key_row.addWidget(self.signing_browse)
+        form.addRow("Signing key", key_row)
+        form.addRow("", _caption(SIGNING_HINT))
+        form.addRow("Mode at connect", self.connect_mode)
         form.addRow("Motion out", self.motion_out)
         form.addRow("", _caption(MOTION_OUT_HINT))
         config_row = QHBoxLayout()
@@ -105,7 +167,15 @@ class ConnectionsPanel(QWidget):
         buttons = QHBoxLayout()
         buttons.addStretch(1)
         buttons.addWidget(self.apply_button)
+        mode_box = QGroupBox("Flight mode now")
+        mode_row = QHBoxLayout()
+        mode_row.addWidget(self.flight_mode, 1)
+        mode_row.addWidget(self.set_mode_button)
+        mode_layout = QVBoxLayout(mode_box)
+        mode_layout.addLayout(mode_row)
+        mode_layout.addWidget(self.mode_status)
         layout = QVBoxLayout(self)
+        layout.addWidget(mode_box)
         layout.addLayout(form)
         layout.addLayout(buttons)
         layout.addWidget(self.status)
@@ -124,12 +194,49 @@ class ConnectionsPanel(QWidget):
             mavlink=self.url.text().strip(),
             protocol=self.protocol.currentText(),
             send_mode=self.send_mode.currentText(),
-            rate_cap_hz=self.rate_cap.value(),
+            rate_cap_hz=self.rate_cap.value() or None,  # 0 = "auto"
             keepalive_hz=self.keepalive.value(),
             fixed_hz=self.fixed.value(),
             motion_out=self.motion_out.text().strip(),
             motion_config=self.motion_config.text().strip(),
+            signing_key_file=self.signing_key.text().strip(),
+            mode=self.connect_mode.currentText().strip(),
         )
+
+    def set_mode_names(self, names: list[str]) -> None:
+        """The vehicle's mode names (from the link's tables); [] = autopilot not known yet.
+        The typed or chosen text of each combo is kept."""
+        if names == self._mode_names:
+            return
+        self._mode_names = list(names)
+        for combo in (self.connect_mode, self.flight_mode):
+            text = combo.currentText()
+            combo.blockSignals(True)
+            combo.clear()
+            combo.addItems(_mode_items(names, leave=combo is self.connect_mode))
+            combo.setCurrentText(text)
+            combo.blockSignals(False)
+
+    def mode_names(self) -> list[str]:
+        return list(self._mode_names)
+
+    def set_mode_status(self, text: str) -> None:
+        text = f"vehicle's answer: {text}"
+        if self.mode_status.text() != text:
+            self.mode_status.setText(text)
+
+    def _request_mode(self) -> None:
+        name = self.flight_mode.currentText().strip()
+        if not name:
+            self.set_mode_status("no mode chosen: pick or type a mode name")
+            return
+        self.mode_requested.emit(name)
+
+    def _browse_signing_key(self) -> None:
+        start = self.signing_key.text().strip()
+        path, _ = QFileDialog.getOpenFileName(self, "MAVLink 2 signing key", start)
+        if path:
+            self.signing_key.setText(path)
 
     def _browse_motion_config(self) -> None:
         start = self.motion_config.text().strip()
@@ -146,6 +253,9 @@ class ConnectionsPanel(QWidget):
     def _apply(self) -> None:
         settings = self.edited_settings()
         problems = settings.problems()
+        key_problem = settings.signing_key_problem()
+        if key_problem:
+            problems.append(key_problem)
         if problems:
             self.set_status("; ".join(problems))
             return

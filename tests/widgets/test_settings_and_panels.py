@@ -29,7 +29,7 @@ def test_settings_bad_values_fall_back_and_are_named(tmp_path):
     path = tmp_path / "settings.json"
     path.write_text(json.dumps({"protocol": "smoke", "rate_cap_hz": "fast", "mavlink": "tcp:x:1"}))
     loaded, problems = load_settings(path)
-    assert loaded.protocol == "manual-control" and loaded.rate_cap_hz == 250.0
+    assert loaded.protocol == "manual-control" and loaded.rate_cap_hz is None
     assert loaded.mavlink == "tcp:x:1"  # good fields are kept
     assert any("protocol" in p and str(path) in p for p in problems)
     assert any("rate_cap_hz" in p for p in problems)
