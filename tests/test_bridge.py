@@ -408,3 +408,40 @@ def test_status_line_shows_the_radio_budget_on_serial():
     serial = LinkStats(bytes_per_s=2206.0, budget_bytes_per_s=2880.0)
     assert "radio 2206/2880 B/s" in line(serial)
     assert "radio" not in line(LinkStats(bytes_per_s=1100.0))
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "manual_mode"), [("px4", "STABILIZED"), ("ardupilot", "STABILIZE")]
+)
+def test_demo_asks_the_built_in_vehicle_for_its_manual_throttle_mode_before_arming(
+    autopilot, manual_mode
+):
+    """Issue 14: with `--source demo` and no `--mode`, the bridge asks the vehicle (here the
+    built-in one speaking as PX4, then as ArduPilot, started in PX4's default Position mode)
+    for its manual-throttle mode before it arms, so the demo circuit climbs as designed."""
+    from app.core.sim.vehicle import POSCTL, SimParams, SimVehicle
+
+    vehicle = SimVehicle(
+        "udpin:127.0.0.1:0", autopilot=autopilot, params=SimParams(start_mode=POSCTL)
+    ).start()
+    try:
+        port = vehicle.address[1]
+        proc = bridge(
+            "--source", "demo", "--mavlink", f"udpout:127.0.0.1:{port}",
+            "--engage", "--arm", "--duration", "10",
+        )  # fmt: skip
+        top = 0.0
+        while proc.poll() is None:
+            top = max(top, -vehicle.state().down)
+            time.sleep(0.05)  # sampling the altitude, not synchronising
+        out, err = proc.communicate(timeout=30)
+    finally:
+        vehicle.stop()
+    assert proc.returncode == 0, err
+    assert f"asking the vehicle for {manual_mode}" in out, out
+    lines = out.splitlines()
+    asked = next(i for i, line in enumerate(lines) if f"mode {manual_mode} accepted" in line)
+    armed = next(i for i, line in enumerate(lines) if "arming accepted" in line)
+    assert asked < armed, out
+    assert vehicle.counters.modes_set[0] == manual_mode
+    assert top > 2.0, f"the demo circuit climbed only {top:.1f} m"
