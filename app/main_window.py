@@ -405,7 +405,10 @@ class MainWindow(QMainWindow):
 
     def _alarm_notice(self, text: str) -> None:
         self._no_alarm_sound = text
-        self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
+        # The corner keeps it; the message line only when free, so it never hides what the
+        # safety authority says (the e-stop's "vehicle disarmed (seen in its heartbeat)").
+        if not self.statusBar().currentMessage():
+            self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
         self._show_alarm_status()
 
     def _show_alarm_status(self) -> None:

@@ -42,11 +42,13 @@ def arm_and_wait(w: MainWindow, qtbot) -> None:
 def test_estop_says_sent_until_the_heartbeat_confirms_the_disarm(window, qtbot):
     w = window(StartOptions(sources=()))
     arm_and_wait(w, qtbot)
+    shown: list[str] = []  # every status message (a vehicle STATUSTEXT may follow at once)
+    w.statusBar().messageChanged.connect(shown.append)
     w.banner.estop_button.click()
     assert status_text(w) == ESTOP_SENT_TEXT  # not "vehicle disarmed" before it is seen
-    qtbot.waitUntil(
-        lambda: status_text(w) == "E-STOP: vehicle disarmed (seen in its heartbeat)", timeout=5000
-    )
+    confirmed = "E-STOP: vehicle disarmed (seen in its heartbeat)"
+    qtbot.waitUntil(lambda: confirmed in shown, timeout=5000)
+    assert shown.index(ESTOP_SENT_TEXT) < shown.index(confirmed)
     assert "vehicle disarmed (seen in its heartbeat)" in w.banner.reason()
     # Latched: Arm is disabled and says why.
     assert not w.banner.arm_button.isEnabled()
