@@ -658,6 +658,7 @@ class MainWindow(QMainWindow):
         self._core_started_at = time.monotonic()
         core.add_listener(self._events)
         self._show_startup_error(self._startup_error)
+        self._show_profile_problems(core.profiles.problems)
         self._show_motion_page(core.snapshot().motion is not None)
         from app.threads import InputThread
 
@@ -728,6 +729,17 @@ class MainWindow(QMainWindow):
     def _show_startup_error(self, text: str) -> None:
         self.startup_label.setText(text)
         self.startup_label.setVisible(bool(text))
+
+    def _show_profile_problems(self, problems: list[str]) -> None:
+        """Broken, duplicate or shadowing profile files (the store's `FILE: FIELD: problem`
+        lines): the first on screen, all of them in the tooltip; the files stay untouched."""
+        if not problems:
+            self.startup_label.setToolTip("")
+            return
+        more = f" (and {len(problems) - 1} more: see the tooltip)" if len(problems) > 1 else ""
+        note = f"Profile file problem: {problems[0]}{more}"
+        self._show_startup_error(f"{self._startup_error} {note}".strip())
+        self.startup_label.setToolTip("\n".join(problems))
 
     def _show_motion_page(self, live: bool) -> None:
         if self.motion_panel is None:

@@ -455,3 +455,21 @@ def _axis_info(code: int):
     from app.core.types import AxisInfo
 
     return AxisInfo(code, P.axis_name(code), 0, 16383, 0, 0, 0, 8192)
+
+
+def test_the_window_names_the_bad_profile_files(hostile_user_dir, qtbot):
+    """The GUI starts with the bad files in place and says so on screen: the first problem in
+    the message line above the panels, every one of them in its tooltip."""
+    from app.main_window import MainWindow, StartOptions
+    from app.settings import GuiSettings
+
+    w = MainWindow(GuiSettings(), StartOptions(sources=("demo",)))
+    qtbot.addWidget(w)
+    try:
+        assert w.start_core()
+        assert w.startup_label.isVisibleTo(w)
+        assert w.startup_label.text().startswith("Profile file problem: ")
+        assert "(and 3 more: see the tooltip)" in w.startup_label.text()
+        _named_once(w.startup_label.toolTip(), hostile_user_dir)
+    finally:
+        w.stop_core()
