@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from app.core.link import LinkError, parse_connection
@@ -46,6 +46,7 @@ def test_fuzz_connection_text(text):
 
 @settings(max_examples=250, deadline=None)
 @given(text=_connection_like())
+@example(text="udpin:\n::0")  # found by this test: the host was echoed with its newline
 def test_fuzz_connection_structured_but_wrong(text):
     _check(text)
 

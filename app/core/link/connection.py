@@ -30,6 +30,7 @@ _HOSTNAME = re.compile(
 
 
 def _host_problem(host: str) -> str | None:
+    shown = host if host.isprintable() else repr(host)  # one line, whatever was typed
     if re.fullmatch(r"[0-9.]+", host):
         try:
             ipaddress.IPv4Address(host)
@@ -37,7 +38,7 @@ def _host_problem(host: str) -> str | None:
             return f"address {host} is not a valid IPv4 address"
         return None
     if host.startswith("[") or ":" in host:
-        return f"address {host}: IPv6 is not supported by pymavlink, use IPv4 or a host name"
+        return f"address {shown}: IPv6 is not supported by pymavlink, use IPv4 or a host name"
     if not _HOSTNAME.match(host):
         return f"address {host!r} is not a host name"
     return None
