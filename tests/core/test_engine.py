@@ -9,11 +9,13 @@ import threading
 import time
 
 import pytest
+from pymavlink.dialects.v20 import common as mav_common
 
 from app.core.engine import CockpitCore, CoreConfig
 from app.core.input.evdev_source import EvdevSource
 from app.core.types import EV_ABS, EV_SYN, SYN_REPORT, SafetyState
 from tests.core.evdev_fakes import fake_pedals, fake_stick
+from tests.core.vehicle_double import VehicleDouble
 
 ABS_X, ABS_Y, ABS_Z, ABS_RZ, ABS_THROTTLE = 0, 1, 2, 5, 6
 
@@ -439,60 +441,38 @@ def test_running_is_false_once_the_input_loop_ended():
         c.close()
 
 
-class ScriptedVehicle:
+class ScriptedVehicle(VehicleDouble):
     """A MAVLink vehicle on loopback that says it is armed until told otherwise, counts our
     force-disarms (21196) and answers the first with an ACCEPTED ack addressed to another GCS
     (255/230), as a MAVLink router forwards it to everyone."""
 
     def __init__(self) -> None:
-        from pymavlink.dialects.v20 import common as mav2
-
-        self.mav2 = mav2
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.02)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
-        self.armed = True
         self.force_disarms = 0
-        self.peer = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+        super().__init__(
+            dialect=mav_common,
+            heartbeat_period=0.1,
+            base_mode=mav_common.MAV_MODE_FLAG_SAFETY_ARMED
+            | mav_common.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status=mav_common.MAV_STATE_ACTIVE,
+            answer=ScriptedVehicle._answer,
+            poll_s=0.02,
+        )
 
-    def _send(self, msg) -> None:
-        if self.peer is not None:
-            self.sock.sendto(msg.pack(self.mav), self.peer)
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mav_common.MAV_MODE_FLAG_SAFETY_ARMED)
 
-    def _run(self) -> None:
-        mav2 = self.mav2
-        parser = mav2.MAVLink(None)
-        next_hb = 0.0
-        while not self._stop.is_set():
-            if time.monotonic() >= next_hb:
-                next_hb = time.monotonic() + 0.1
-                base = mav2.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
-                base |= mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                self._send(
-                    self.mav.heartbeat_encode(
-                        mav2.MAV_TYPE_QUADROTOR, mav2.MAV_AUTOPILOT_PX4, base, 0, 4
-                    )
-                )
-            try:
-                data, self.peer = self.sock.recvfrom(4096)
-            except TimeoutError:
-                continue
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() == "COMMAND_LONG" and msg.command == 400 and msg.param2 == 21196:
-                    self.force_disarms += 1
-                    if self.force_disarms == 1:  # lost on its way; the router's ack is not ours
-                        ack = self.mav.command_ack_encode(400, 0, 0, 0, 255, 230)
-                        self._send(ack)
+    @armed.setter
+    def armed(self, value: bool) -> None:
+        # The next heartbeat (every 0.1 s) tells the link.
+        armed_flag = mav_common.MAV_MODE_FLAG_SAFETY_ARMED
+        self.base_mode = (self.base_mode | armed_flag) if value else (self.base_mode & ~armed_flag)
 
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.sock.close()
+    def _answer(self, msg) -> None:
+        if msg.command == 400 and msg.param2 == 21196:
+            self.force_disarms += 1
+            if self.force_disarms == 1:  # lost on its way; the router's ack is not ours
+                self.send(self.mav.command_ack_encode(400, 0, 0, 0, 255, 230))
 
 
 def test_estop_force_disarm_goes_on_until_the_heartbeat_shows_disarmed():

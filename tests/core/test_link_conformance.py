@@ -4,14 +4,15 @@ asked for once the vehicle is known. Loopback UDP and a pseudo-terminal; no mock
 
 from __future__ import annotations
 
+import functools
 import os
 import select
-import socket
 import threading
 import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from vehicle_double import VehicleDouble
 
 from app.core.link import MavlinkLink, SendPolicy
 from app.core.types import ControlFrame
@@ -30,71 +31,17 @@ def frame(roll=0.0, pitch=0.0, yaw=0.0, throttle=0.0, seq=1) -> ControlFrame:
     return ControlFrame(roll, pitch, yaw, throttle, 0, time.monotonic_ns(), seq)
 
 
-class Peer:
-    """A vehicle-side UDP socket: optional heartbeats as `autopilot`, records (t_ns, msg)."""
-
-    def __init__(self, *, heartbeat=True, autopilot=mavlink.MAV_AUTOPILOT_PX4, answer=None):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.01)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-        self.mav.robust_parsing = True
-        self.heartbeat = heartbeat
-        self.autopilot = autopilot
-        self.answer = answer  # answer(peer, COMMAND_LONG) for scripted vehicles
-        self.base_mode = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        self.peer = None
-        self.received: list[tuple[int, object]] = []
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        next_beat = 0.0
-        while not self._stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(4096)
-                self.peer = addr
-                now = time.monotonic_ns()
-                msgs = self.mav.parse_buffer(data) or []
-                with self._lock:
-                    self.received.extend((now, m) for m in msgs)
-                for m in msgs:
-                    if self.answer is not None and m.get_type() == "COMMAND_LONG":
-                        self.answer(self, m)
-            except TimeoutError:
-                pass
-            except OSError:
-                return
-            if self.heartbeat and self.peer and time.monotonic() >= next_beat:
-                self.send(
-                    self.mav.heartbeat_encode(
-                        mavlink.MAV_TYPE_QUADROTOR,
-                        self.autopilot,
-                        self.base_mode,
-                        0,
-                        mavlink.MAV_STATE_STANDBY,
-                    )
-                )
-                next_beat = time.monotonic() + 0.25
-
-    def send(self, msg) -> None:
-        self.sock.sendto(msg.pack(self.mav), self.peer)
-
-    def of_type(self, name: str, since_ns: int = 0, until_ns: int | None = None) -> list:
-        with self._lock:
-            return [
-                m
-                for t, m in self.received
-                if m.get_type() == name and t >= since_ns and (until_ns is None or t < until_ns)
-            ]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1)
-        self.sock.close()
+# Heartbeats as PX4 every 0.25 s by default; `answer(peer, COMMAND_LONG)` scripts the vehicle.
+Peer = functools.partial(
+    VehicleDouble,
+    dialect=mavlink,
+    heartbeat=True,
+    heartbeat_period=0.25,
+    autopilot=mavlink.MAV_AUTOPILOT_PX4,
+    base_mode=mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    system_status=mavlink.MAV_STATE_STANDBY,
+    poll_s=0.01,
+)
 
 
 @pytest.fixture

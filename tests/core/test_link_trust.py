@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import hashlib
 import socket
-import threading
 import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from vehicle_double import VehicleDouble
 
 from app.core.link import (
     FORCE_DISARM_MAGIC,
@@ -42,60 +42,26 @@ def frame(throttle: float = 0.0, seq: int = 1) -> ControlFrame:
     return ControlFrame(0.1, 0.0, 0.0, throttle, 0, time.monotonic_ns(), seq)
 
 
-class Vehicle:
-    """A vehicle-side socket: PX4 heartbeats (armed in POSCTL by default) to whoever it talks to,
-    records every message it receives. `target` None = answer the last sender (udpout link)."""
+class Vehicle(VehicleDouble):
+    """A vehicle-side socket: PX4 heartbeats (armed in POSCTL by default, every 0.2 s) to whoever
+    it talks to, records every message it receives. `target` None = answer the first sender
+    (udpout link); `key` signs what it sends."""
 
     def __init__(self, target=None, *, base_mode=ARMED, custom_mode=POSCTL, key=None):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.02)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-        self.mav.robust_parsing = True
-        if key is not None:
-            self.mav.signing.secret_key = key
-            self.mav.signing.sign_outgoing = True
-            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
-        self.base_mode = base_mode
-        self.custom_mode = custom_mode
-        self.peer = target
-        self.received: list[object] = []
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        next_beat = 0.0
-        while not self._stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(4096)
-                self.peer = self.peer or addr
-                with self._lock:
-                    self.received.extend(self.mav.parse_buffer(data) or [])
-            except TimeoutError:
-                pass
-            except OSError:
-                return
-            if self.peer and time.monotonic() >= next_beat:
-                self.send(
-                    self.mav.heartbeat_encode(
-                        mavlink.MAV_TYPE_QUADROTOR,
-                        mavlink.MAV_AUTOPILOT_PX4,
-                        self.base_mode,
-                        self.custom_mode,
-                        mavlink.MAV_STATE_ACTIVE,
-                    )
-                )
-                next_beat = time.monotonic() + 0.2
-
-    def send(self, msg, *, mavlink1: bool = False) -> None:
-        self.sock.sendto(msg.pack(self.mav, force_mavlink1=mavlink1), self.peer)
-
-    def of_type(self, name: str) -> list:
-        with self._lock:
-            return [m for m in self.received if m.get_type() == name]
+        super().__init__(
+            target,
+            dialect=mavlink,
+            follow_sender=False,
+            heartbeat=True,
+            heartbeat_period=0.2,
+            mav_type=mavlink.MAV_TYPE_QUADROTOR,
+            autopilot=mavlink.MAV_AUTOPILOT_PX4,
+            base_mode=base_mode,
+            custom_mode=custom_mode,
+            system_status=mavlink.MAV_STATE_ACTIVE,
+            key=key,
+            poll_s=0.02,
+        )
 
     def force_disarms(self) -> int:
         return sum(
@@ -104,11 +70,6 @@ class Vehicle:
             if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM
             and round(m.param2) == FORCE_DISARM_MAGIC
         )
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1)
-        self.sock.close()
 
 
 class Spoofer:
@@ -332,7 +293,7 @@ def test_signed_link_signs_and_ignores_unsigned_or_badly_signed_input():
     try:
         assert wait_for(lambda: link.vehicle().link_up and link.vehicle().armed)
         assert wait_for(lambda: len(vehicle.of_type("HEARTBEAT")) >= 1)
-        assert all(m._signed for m in vehicle.received), "the link must sign what it sends"
+        assert all(m._signed for m in vehicle.messages()), "the link must sign what it sends"
         stats = link.stats()
         assert stats.signed
         # Unsigned and wrongly signed "disarmed in LAND" from the vehicle's own address.

@@ -3,12 +3,13 @@ peer that records exactly what went on the wire (no mocks of the wire)."""
 
 from __future__ import annotations
 
+import functools
 import socket
-import threading
 import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
+from vehicle_double import VehicleDouble
 
 from app.core.link import (
     LinkError,
@@ -37,64 +38,10 @@ def wait_for(condition, timeout: float = 3.0) -> bool:
     return condition()
 
 
-class RawPeer:
-    """A vehicle-side UDP socket with pymavlink's bare parser: records (t_ns, bytes, msg)."""
-
-    def __init__(self, system_id: int = 1, heartbeat: bool = False, mav_type=None, autopilot=None):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.02)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=1)
-        self.mav.robust_parsing = True
-        self.heartbeat = heartbeat
-        self.mav_type = mavlink.MAV_TYPE_QUADROTOR if mav_type is None else mav_type
-        self.autopilot = mavlink.MAV_AUTOPILOT_PX4 if autopilot is None else autopilot
-        self.peer = None
-        self.received: list[tuple[int, bytes, object]] = []
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        next_beat = 0.0
-        while not self._stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(4096)
-                self.peer = addr
-                msgs = self.mav.parse_buffer(data) or []
-                with self._lock:
-                    for msg in msgs:
-                        self.received.append((time.monotonic_ns(), data, msg))
-            except TimeoutError:
-                pass
-            except OSError:
-                return
-            if self.heartbeat and self.peer and time.monotonic() >= next_beat:
-                self.send(
-                    self.mav.heartbeat_encode(
-                        self.mav_type, self.autopilot, 0, 0, mavlink.MAV_STATE_STANDBY
-                    )
-                )
-                next_beat = time.monotonic() + 0.5
-
-    def send(self, msg) -> None:
-        self.sock.sendto(msg.pack(self.mav), self.peer)
-        self.mav.seq = (self.mav.seq + 1) % 256
-
-    def of_type(self, name: str, since_ns: int = 0) -> list:
-        with self._lock:
-            return [m for t, _d, m in self.received if m.get_type() == name and t >= since_ns]
-
-    def raw(self) -> list[bytes]:
-        with self._lock:
-            return [d for _t, d, _m in self.received]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1)
-        self.sock.close()
+# The original raw peer: common dialect, silent unless asked, heartbeats every 0.5 s.
+RawPeer = functools.partial(
+    VehicleDouble, dialect=mavlink, heartbeat=False, heartbeat_period=0.5, poll_s=0.02
+)
 
 
 @pytest.fixture
