@@ -12,9 +12,11 @@ import threading
 import time
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega
 
 from app.core.engine import free_udp_port
 from app.core.sim.vehicle import SimVehicle
+from tests.core.vehicle_double import VehicleDouble
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -170,69 +172,37 @@ def test_demo_asks_a_px4_vehicle_for_stabilized_before_arming():
     assert ask < arming
 
 
-class ArduPilotDouble:
+class ArduPilotDouble(VehicleDouble):
     """An ArduCopter-like peer on loopback: heartbeats, acks every COMMAND_LONG (ACCEPTED, to
     the sender), arms when told, and records the commands in order."""
 
     def __init__(self) -> None:
-        from pymavlink.dialects.v20 import ardupilotmega as mav2
+        super().__init__(
+            dialect=ardupilotmega,
+            heartbeat_period=0.2,
+            autopilot=ardupilotmega.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode=ardupilotmega.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status=ardupilotmega.MAV_STATE_STANDBY,
+            answer=ArduPilotDouble._answer,
+            poll_s=0.02,
+        )
 
-        self.m = mav2
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.02)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
-        self.mav.robust_parsing = True
-        self.armed = False
-        self.commands: list[tuple[int, float, float]] = []
-        self.peer = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+    @property
+    def commands(self) -> list[tuple[int, float, float]]:
+        return [(m.command, m.param1, m.param2) for m in self.of_type("COMMAND_LONG")]
 
-    def _run(self) -> None:
+    def _answer(self, msg) -> None:
         m = self.m
-        next_beat = 0.0
-        while not self._stop.is_set():
-            try:
-                data, self.peer = self.sock.recvfrom(4096)
-                for msg in self.mav.parse_buffer(data) or []:
-                    if msg.get_type() != "COMMAND_LONG":
-                        continue
-                    self.commands.append((msg.command, msg.param1, msg.param2))
-                    if msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
-                        self.armed = msg.param1 == 1.0
-                    ack = self.mav.command_ack_encode(
-                        msg.command,
-                        m.MAV_RESULT_ACCEPTED,
-                        0,
-                        0,
-                        msg.get_srcSystem(),
-                        msg.get_srcComponent(),
-                    )
-                    self.sock.sendto(ack.pack(self.mav), self.peer)
-            except TimeoutError:
-                pass
-            except OSError:
-                return
-            if self.peer and time.monotonic() >= next_beat:
-                base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                base |= m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
-                hb = self.mav.heartbeat_encode(
-                    m.MAV_TYPE_QUADROTOR,
-                    m.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                    base,
-                    0,
-                    m.MAV_STATE_STANDBY,
-                )
-                self.sock.sendto(hb.pack(self.mav), self.peer)
-                next_beat = time.monotonic() + 0.2
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1)
-        self.sock.close()
+        if msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
+            # The next heartbeat shows it.
+            if msg.param1 == 1.0:
+                self.base_mode |= m.MAV_MODE_FLAG_SAFETY_ARMED
+            else:
+                self.base_mode &= ~m.MAV_MODE_FLAG_SAFETY_ARMED
+        ack = self.mav.command_ack_encode(
+            msg.command, m.MAV_RESULT_ACCEPTED, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        self.send(ack)
 
 
 def test_demo_asks_an_ardupilot_vehicle_for_stabilize_before_arming():

@@ -12,10 +12,10 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from vehicle_double import VehicleDouble
 
 from app.core.link import MavlinkLink, SendPolicy
 from app.core.types import ControlFrame
+from tests.core.vehicle_double import VehicleDouble
 
 
 def wait_for(condition, timeout: float = 5.0) -> bool:

@@ -11,7 +11,6 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from vehicle_double import VehicleDouble
 
 from app.core.link import (
     FORCE_DISARM_MAGIC,
@@ -22,6 +21,7 @@ from app.core.link import (
     validate_connection,
 )
 from app.core.types import ControlFrame
+from tests.core.vehicle_double import VehicleDouble
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 POSCTL = 3 << 16  # PX4 main mode 3 = POSCTL

@@ -9,7 +9,6 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
-from vehicle_double import VehicleDouble
 
 from app.core.link import (
     LinkError,
@@ -23,6 +22,7 @@ from app.core.link import (
 )
 from app.core.sim.vehicle import SimVehicle
 from app.core.types import ControlFrame
+from tests.core.vehicle_double import VehicleDouble
 
 
 def frame(roll=0.0, pitch=0.0, yaw=0.0, throttle=0.0, buttons=0, seq=1) -> ControlFrame:

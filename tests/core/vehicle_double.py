@@ -2,9 +2,11 @@
 pymavlink's bare encoder/parser on a thread that records every message it receives (time, the raw
 datagram, the message) and, once it knows whom to talk to, sends heartbeats. No mocks of the wire.
 
-Imported as `from vehicle_double import VehicleDouble` (pytest puts the test file's directory on
-sys.path, as for `evdev_fakes`). Each test file binds its own defaults with `functools.partial`,
-so a bare `RawPeer()` / `Peer()` / `Vehicle()` there behaves as it always did."""
+Imported as `from tests.core.vehicle_double import VehicleDouble` (pyproject's pytest
+`pythonpath = ["."]`), the one module name for every user, as test_engine does for `evdev_fakes`.
+Each test file binds its own defaults (`functools.partial` or a small subclass), so a bare
+`RawPeer()` / `Peer()` / `Vehicle()` / `ScriptedVehicle()` / `ArduPilotDouble()` there behaves
+as it always did."""
 
 from __future__ import annotations
 
