@@ -106,6 +106,9 @@ def test_estop_button_and_shortcut_disarm_vehicle(window, qtbot):
     qtbot.waitUntil(lambda: core.snapshot().vehicle.link_up, timeout=3000)
     core.arm()
     qtbot.waitUntil(lambda: core.snapshot().vehicle.armed, timeout=4000)
+    # Keys reach shortcuts only in the active window, and offscreen Qt activates nothing itself.
+    w.activateWindow()
+    qtbot.waitUntil(w.isActiveWindow, timeout=3000)
     QTest.keyClick(w, Qt.Key.Key_F12)
     qtbot.waitUntil(lambda: core.snapshot().safety_state is SafetyState.ESTOP, timeout=1000)
     qtbot.waitUntil(lambda: not core.snapshot().vehicle.armed, timeout=4000)

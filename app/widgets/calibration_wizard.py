@@ -492,8 +492,9 @@ class PreviewPage(QWizardPage):
         self._session = session
         self.setTitle("Preview")
         self.setSubTitle("The response of each function with the measured range and dead zone.")
-        self.plot = pg.PlotWidget(background=theme.BACKGROUND)
-        self.plot.setMenuEnabled(False)
+        # No context menu, and none built: creating a ViewBox menu and then dropping it can
+        # crash in pyqtgraph while another window's views are being torn down.
+        self.plot = pg.PlotWidget(background=theme.BACKGROUND, enableMenu=False)
         self.plot.setMouseEnabled(x=False, y=False)
         self.plot.showGrid(x=True, y=True, alpha=0.25)
         self.plot.addLegend(labelTextColor=theme.TEXT)

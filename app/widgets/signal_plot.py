@@ -43,8 +43,9 @@ class SignalPlot(QWidget):
         self.chooser = QComboBox()
         self.chooser.addItems(list(roles))
         self.chooser.currentTextChanged.connect(self._on_axis_changed)
-        self.plot = pg.PlotWidget(background=theme.BACKGROUND)
-        self.plot.setMenuEnabled(False)
+        # No context menu, and none built: creating a ViewBox menu and then dropping it can
+        # crash in pyqtgraph while another window's views are being torn down.
+        self.plot = pg.PlotWidget(background=theme.BACKGROUND, enableMenu=False)
         self.plot.setMouseEnabled(x=False, y=False)
         self.plot.hideButtons()
         self.plot.showGrid(x=True, y=True, alpha=0.25)

@@ -213,8 +213,11 @@ class TuningPanel(QWidget):
         self.message = MessageLabel(MESSAGE_LINES)
         self.message.setObjectName("tuningMessage")
 
-        self.plot = pg.PlotWidget(background=theme.BACKGROUND)
-        self.plot.setMenuEnabled(False)
+        # No context menu, and none built: creating a ViewBox menu and then dropping it can
+
+        # crash in pyqtgraph while another window's views are being torn down.
+
+        self.plot = pg.PlotWidget(background=theme.BACKGROUND, enableMenu=False)
         self.plot.setMouseEnabled(x=False, y=False)
         self.plot.hideButtons()
         self.plot.showGrid(x=True, y=True, alpha=0.25)
