@@ -656,7 +656,6 @@ class MainWindow(QMainWindow):
             self._startup_error += f" Flying {' and '.join(dropped)}."
         self.core = core
         self._core_started_at = time.monotonic()
-        core.add_listener(self._events)
         self._show_startup_error(self._startup_error)
         self._show_profile_problems(core.profiles.problems)
         self._show_motion_page(core.snapshot().motion is not None)
@@ -692,6 +691,9 @@ class MainWindow(QMainWindow):
         failures: list[tuple] = []
         for attempt in attempts:
             core = self._core_factory(attempt)
+            # Listen before start: the first events (link up, the mode asked for and its
+            # answer) come within milliseconds of it and must not be lost.
+            core.add_listener(self._events)
             try:
                 core.start()
             except CoreError as exc:

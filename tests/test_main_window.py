@@ -157,6 +157,9 @@ def test_busy_gui_does_not_delay_datagrams(window, qtbot):
 def test_engage_refusal_reason_is_shown(window, qtbot):
     w = window(StartOptions(sources=()), core_factory=mid_flight_factory)
     qtbot.waitUntil(lambda: w.core.snapshot().frame is not None, timeout=3000)
+    # No engage without a vehicle heartbeat: on a loaded machine it may come after the frame.
+    qtbot.waitUntil(lambda: w.core.snapshot().vehicle.link_up, timeout=5000)
+    qtbot.waitUntil(w.banner.engage_button.isEnabled, timeout=2000)
     w.banner.engage_button.click()
     # Mid-flight the sticks are off centre / throttle is up: the neutral check refuses.
     words = ("throttle", "roll", "pitch", "yaw")
