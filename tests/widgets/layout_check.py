@@ -4,11 +4,12 @@ text, sibling widgets in a layout must not overlap, and a widget must lie inside
 
 from __future__ import annotations
 
-from PySide6.QtCore import QRect
+from PySide6.QtCore import QRect, Qt
 from PySide6.QtWidgets import (
     QAbstractScrollArea,
     QCheckBox,
     QLabel,
+    QLayout,
     QPushButton,
     QScrollArea,
     QStyle,
@@ -166,15 +167,21 @@ def overlap_problems(root: QWidget) -> list[str]:
 
 
 def _layout_widgets(layout) -> list[QWidget]:
-    """The widgets a layout places, through its nested layouts."""
-    found = []
-    for index in range(layout.count()):
-        item = layout.itemAt(index)
-        if item.widget() is not None:
-            found.append(item.widget())
-        elif item.layout() is not None:
-            found.extend(_layout_widgets(item.layout()))
-    return found
+    """The widgets a layout places, through its nested layouts.
+
+    Asked with `indexOf(widget)` on the layout and its child layouts, never `itemAt()`: that
+    hands Python wrappers of QWidgetItems, which the layout keeps alive after Qt deleted the
+    items with their window, and a later object at the same address then comes back as a
+    stale QWidgetItem (seen as AttributeErrors and segfaults in the tests after this one)."""
+    parent = layout.parentWidget()
+    if parent is None:
+        return []
+    layouts = [layout, *layout.findChildren(QLayout)]
+    return [
+        child
+        for child in parent.findChildren(QWidget, options=Qt.FindChildOption.FindDirectChildrenOnly)
+        if any(each.indexOf(child) >= 0 for each in layouts)
+    ]
 
 
 def _rect(r: QRect) -> str:
