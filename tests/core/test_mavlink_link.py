@@ -206,8 +206,10 @@ def test_garbage_on_the_gcs_port_is_counted_and_ignored(sim_link):
 def test_link_lost_within_3_5_s_and_recovered(sim):
     port = sim.address[1]
     events: list[tuple[float, str]] = []
-    link = make_link(port)
+    link = MavlinkLink(f"udpout:127.0.0.1:{port}")
+    # Before start: the first link_up can come within a millisecond of it.
     link.add_listener(lambda kind, _detail: events.append((time.monotonic(), kind)))
+    link.start()
     try:
         assert wait_for(lambda: link.vehicle().link_up)
         sim.stop()
