@@ -2,17 +2,26 @@
 
 Subcommands live in `app.commands` (one module each, discovered here). With no subcommand the
 GUI starts; that import is deferred so headless subcommands never load Qt.
+
+The first statement installs the bridge's signal handling (`app.signal_pipe`) for a `bridge`
+command line, before anything slow is imported: a SIGUSR1 (e-stop) or SIGTERM from then on is
+kept and acted on, never the kernel's default (exit -10 / -15).
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import os
-import pkgutil
 import sys
 
-from app import __version__
+from app import signal_pipe
+
+signal_pipe.install_early(sys.argv)
+
+import argparse  # noqa: E402  (after the signal handlers, on purpose)
+import importlib  # noqa: E402
+import os  # noqa: E402
+import pkgutil  # noqa: E402
+
+from app import __version__  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,7 +60,13 @@ CONTROL_SWITCH_INTERVAL_S = 0.0005
 def main(argv: list[str] | None = None) -> int:
     sys.setswitchinterval(CONTROL_SWITCH_INTERVAL_S)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit:  # --help, --version, a bad argument: no bridge runs
+        signal_pipe.release_early()
+        raise
+    if args.command != "bridge":
+        signal_pipe.release_early()  # another command after all: its signals as they were
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help()

@@ -18,9 +18,10 @@ ROOT = Path(__file__).resolve().parents[1]
 APP = ROOT / "app"
 
 # Layer of app.core -> the layers it may import (besides itself). docs/architecture.md.
-BASE = {"types", "xdg", "untrusted"}
+BASE = {"types", "xdg", "untrusted", "text"}
 ALLOWED: dict[str, set[str]] = {
     "types": set(),
+    "text": set(),
     "xdg": set(),
     "untrusted": set(),
     "processing": BASE,

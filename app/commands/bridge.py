@@ -3,20 +3,20 @@
 One status line a second. SIGUSR1 fires the e-stop (a wired switch on a headless cockpit
 computer can send it), SIGUSR2 resets it. SIGINT / SIGTERM disengage cleanly and exit 0.
 
-Signals only write to the main loop's wake pipe (`signal.set_wakeup_fd`); the Python-level
-handler is a C function that runs no bytecode. The main loop reads the pipe and acts, on the
-main thread, outside any lock. So a bouncing switch (thousands of SIGUSR1 in a few ms) cannot
-interrupt the main thread inside a lock it holds (the old handler deadlocked that way) or nest
-handlers until a RecursionError, and a burst is one e-stop.
+Signals only write to the main loop's wake pipe (`app.signal_pipe`, installed by `app.cli`
+before anything slow is imported); the main loop reads the pipe and acts, on the main thread,
+outside any lock. A signal that came while the bridge was still loading or starting its core is
+in the pipe and acted on as soon as the core exists: an e-stop is latched and carried out when
+the vehicle appears, SIGTERM / SIGINT exit 0.
+
+What the vehicle says is printed through `app.core.text.printable` (control characters and
+escape sequences shown as `\x1b`, never obeyed), at most 20 STATUSTEXT lines a second.
 """
 
 from __future__ import annotations
 
 import argparse
-import operator
-import os
 import queue
-import select
 import signal
 import sys
 import threading
@@ -31,11 +31,26 @@ from app.commands._arguments import (
     seconds,
     short_seconds,
 )
+from app.core.text import LineBudget, more_messages, printable
 from app.core.types import SafetyState, VehicleState
+from app.signal_pipe import SignalPipe, take_early
 
 PROTOCOLS = ("manual-control", "rc-override")
 SEND_MODES = ("on-change", "fixed")
 FAILSAFE_ACTIONS = ("land", "stop", "disarm")
+LINE_CHARS = 2000  # one printed line at most (a status line is ~250)
+# What happened to the vehicle (docs/log-format.md, event kinds): printed as they come.
+STORY_EVENTS = (
+    "vehicle_changed",
+    "arm_requested",
+    "arm_refused",
+    "armed",
+    "vehicle_disarmed",
+    "failsafe",
+    "failsafe_end",
+    "estop",
+    "estop_confirmed",
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -159,50 +174,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2)
-# The Python-level handler: a C function taking (signum, frame) that does nothing. Python code
-# as a handler would run between any two bytecodes of the main thread (inside a lock it holds)
-# and nest under a burst; a C function runs no bytecode, so neither can happen. The work is
-# done by the main loop, woken through the wakeup fd the C-level handler writes to.
-_NO_PYTHON_HANDLER = operator.is_
-
-
-class SignalPipe:
-    """The bridge's signals as bytes on a pipe the main loop waits on (`wait`)."""
-
-    def __init__(self) -> None:
-        self._read_fd, self._write_fd = os.pipe2(os.O_NONBLOCK | os.O_CLOEXEC)
-        # Full pipe under a burst: further bytes are dropped, which is what we want.
-        signal.set_wakeup_fd(self._write_fd, warn_on_full_buffer=False)
-        for sig in HANDLED_SIGNALS:
-            signal.signal(sig, _NO_PYTHON_HANDLER)
-
-    def wait(self, timeout_s: float) -> list[int]:
-        """Signals that arrived (each kind once, in arrival order), waiting up to timeout_s."""
-        readable, _, _ = select.select([self._read_fd], [], [], max(0.0, timeout_s))
-        if not readable:
-            return []
-        seen: dict[int, None] = {}
-        while True:
-            try:
-                data = os.read(self._read_fd, 65536)
-            except BlockingIOError:
-                break
-            if not data:
-                break
-            seen.update(dict.fromkeys(data))
-        return list(seen)
-
-    def close(self) -> None:
-        """From now on these signals are ignored: the bridge is on its way out and exits 0
-        (the interpreter's shutdown would otherwise restore the default, fatal action)."""
-        for sig in HANDLED_SIGNALS:
-            signal.signal(sig, signal.SIG_IGN)
-        signal.set_wakeup_fd(-1)
-        os.close(self._read_fd)
-        os.close(self._write_fd)
-
-
 def _status_line(core, started: float) -> str:
     snap = core.snapshot()
     control = snap.control
@@ -279,7 +250,9 @@ def run(args: argparse.Namespace) -> int:
         signing_key_file=args.signing_key,
         mode="manual-throttle" if demo_mode else args.mode,
     )
-    signals = SignalPipe()  # before the (slow) start: a SIGTERM now also exits cleanly
+    # Installed by app.cli before anything slow (a signal since then is in it); a fresh one when
+    # run() is called some other way (a test calling main() in-process).
+    signals = take_early() or SignalPipe()
     try:
         return _run(args, config, signals, demo_mode)
     finally:
@@ -293,32 +266,42 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
     # prints, so a slow or paused stdout never holds up the control path.
     messages: queue.SimpleQueue[str] = queue.SimpleQueue()
     devices_listed = threading.Event()  # devices found at start are listed once, not as events
+    # A vehicle's words are data: at most 20 STATUSTEXT lines a second, the rest counted.
+    vehicle_lines = LineBudget()
 
     def on_event(kind, payload):
         if args.quiet:
             return
         if kind == "mode_request":
             messages.put(_mode_note(payload, demo_mode))
+        elif kind == "statustext":
+            if vehicle_lines.admit():
+                messages.put(f"bridge: statustext: {_describe(payload)}")
         elif kind in (
             "notice",
-            "statustext",
             "command_result",
             "log_error",
             "transition",
             "link_lost",
             "link_up",
+            *STORY_EVENTS,
         ):
             messages.put(f"bridge: {kind}: {_describe(payload)}")
         elif kind == "device" and devices_listed.is_set():
             messages.put(f"bridge: device {payload.kind}: {payload.device_id}")
 
     def print_messages() -> None:
+        held = vehicle_lines.held_back()
+        if held:
+            messages.put(f"bridge: statustext: {more_messages(held)} (not shown: over 20 a second)")
         while True:
             try:
-                print(messages.get_nowait(), flush=True)
+                line = messages.get_nowait()
             except queue.Empty:
                 return
+            print(printable(line, LINE_CHARS), flush=True)  # the vehicle's words never steer
 
+    stop = threading.Event()
     core = CockpitCore(config)
     core.add_listener(on_event)  # before start: the first events come within milliseconds
     try:
@@ -326,8 +309,6 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
     except CoreError as exc:
         print(f"bridge: {exc}", file=sys.stderr)
         return 2
-
-    stop = threading.Event()
 
     def wait_and_handle_signals(timeout_s: float) -> None:
         """The main thread's only wait: up to `timeout_s` for a signal, then act on it (and on
@@ -341,6 +322,10 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
                 stop.set()
                 core.wake()
 
+    # Signals that came while the bridge loaded and started (kept in the pipe since app.cli's
+    # first line): an e-stop is latched now and carried out when the vehicle appears; SIGTERM /
+    # SIGINT make the run below end at once, with exit 0.
+    wait_and_handle_signals(0.0)
     if not args.quiet:
         for note in core.startup_notes:
             print(f"bridge: {note}", flush=True)
@@ -352,11 +337,11 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
         for device in core.snapshot().devices:
             ident = device.info.identity
             roles = ", ".join(device.roles) or "no controls"
-            print(
+            line = (
                 f"bridge: device {device.device_id}: {ident.name} ({ident.usb_id}, "
-                f"{device.info.kind.value}) profile {device.profile_name!r}: {roles}",
-                flush=True,
+                f"{device.info.kind.value}) profile {device.profile_name!r}: {roles}"
             )
+            print(printable(line, LINE_CHARS), flush=True)  # a device's name is not ours either
     devices_listed.set()
     input_thread = threading.Thread(target=core.run_input, args=(stop,), name="input")
     input_thread.start()
@@ -381,7 +366,7 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
                 print_messages()
                 if now >= next_status:
                     if not args.quiet:
-                        print(_status_line(core, started), flush=True)
+                        print(printable(_status_line(core, started), LINE_CHARS), flush=True)
                     next_status += 1.0
                 wait_and_handle_signals(0.05)
     finally:
@@ -390,7 +375,7 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
         input_thread.join(timeout=2.0)
         print_messages()
         if not args.quiet:
-            print(_status_line(core, started), flush=True)
+            print(printable(_status_line(core, started), LINE_CHARS), flush=True)
         core.stop()
         print_messages()
         if not args.quiet:

@@ -16,6 +16,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from app.core.link.errors import LinkError
+from app.core.text import printable
 from app.core.types import StatusText, VehicleState
 
 AUTOPILOTS = {
@@ -131,6 +132,10 @@ STATE_UPDATES: dict[str, Callable[[Any, VehicleState, int], dict[str, Any]]] = {
 
 STATUSTEXT_LEN = 50  # characters in one STATUSTEXT
 CHUNK_TIMEOUT_NS = 1_000_000_000  # a long text whose last chunk is lost is shown as it arrived
+# Bounds against a flood of chunks that never end (a new id each, or one id forever): texts
+# being put together at once, and chunks in one text (20 × 50 = 1000 characters).
+MAX_OPEN_TEXTS = 16
+MAX_CHUNKS = 20
 
 
 @dataclass(slots=True)
@@ -147,30 +152,39 @@ class StatusTextAssembler:
     `id == 0`: a text on its own. Otherwise chunks of one id are kept until the chunk that ends
     the text (a NUL in the field, i.e. fewer than 50 characters) and all before it arrived; if the
     end does not come within CHUNK_TIMEOUT_NS, what arrived is released (in order) by expire().
+    Bounded: at most MAX_OPEN_TEXTS texts are open (a new one beyond that drops the oldest
+    unfinished one, counted in `dropped`), and a text is released as it stands once it holds
+    MAX_CHUNKS chunks. Texts come out through `printable` (control characters escaped).
     Thread-safe: add() runs on the receive thread, expire() on the timer thread."""
 
     def __init__(self, timeout_ns: int = CHUNK_TIMEOUT_NS) -> None:
         self._timeout_ns = timeout_ns
         self._lock = threading.Lock()
-        self._open: dict[tuple[int, int, int], _Chunks] = {}
+        self._open: dict[tuple[int, int, int], _Chunks] = {}  # insertion order = oldest first
+        self.dropped = 0
 
     def add(self, msg: Any, now: int) -> StatusText | None:
         """The whole text when this message completes one, else None."""
         text = _raw_text(msg)
         text_id = int(getattr(msg, "id", 0) or 0)
         if text_id == 0:
-            return StatusText(now, int(msg.severity), text.strip())
+            return StatusText(now, int(msg.severity), printable(text.strip()))
         key = (msg.get_srcSystem(), msg.get_srcComponent(), text_id)
         seq = int(getattr(msg, "chunk_seq", 0) or 0)
         with self._lock:
             chunks = self._open.get(key)
             if chunks is None:
+                if len(self._open) >= MAX_OPEN_TEXTS:
+                    del self._open[next(iter(self._open))]
+                    self.dropped += 1
                 chunks = self._open[key] = _Chunks(int(msg.severity), now)
             chunks.parts[seq] = text
             if len(text) < STATUSTEXT_LEN:
                 chunks.last_seq = seq
-            if chunks.last_seq is None or any(
-                n not in chunks.parts for n in range(chunks.last_seq + 1)
+            full = len(chunks.parts) >= MAX_CHUNKS
+            if not full and (
+                chunks.last_seq is None
+                or any(n not in chunks.parts for n in range(chunks.last_seq + 1))
             ):
                 return None
             del self._open[key]
@@ -186,7 +200,7 @@ class StatusTextAssembler:
 
 def _joined(chunks: _Chunks, now: int) -> StatusText:
     text = "".join(chunks.parts[n] for n in sorted(chunks.parts))
-    return StatusText(now, chunks.severity, text.strip())
+    return StatusText(now, chunks.severity, printable(text.strip()))
 
 
 def _raw_text(msg: Any) -> str:
