@@ -40,6 +40,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.core import xdg
+from app.core.text import LineBudget, more_messages, printable
 from app.core.types import ROLES
 from app.settings import GuiSettings, save_settings
 from app.widgets.connections_panel import ConnectionsPanel
@@ -147,7 +148,15 @@ class CoreEvents(QObject):
 
     event = Signal(str, object)
 
+    def __init__(self, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        # A vehicle's words: at most 20 lines a second reach the window, the rest are counted
+        # here, before they are queued to the GUI thread (a flood never reaches its queue).
+        self.vehicle_lines = LineBudget()
+
     def __call__(self, kind: str, payload: object) -> None:
+        if kind == "statustext" and not self.vehicle_lines.admit():
+            return
         # Emitting from a non-GUI thread: Qt queues it to this object's (the GUI) thread.
         self.event.emit(kind, payload)
 
@@ -887,13 +896,15 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(f"{what} refused: {result.reason}", STATUS_MESSAGE_MS)
 
     def _on_core_event(self, kind: str, payload: object) -> None:
-        if kind == "statustext":
-            text = getattr(payload, "text", str(payload))
-            self.statusBar().showMessage(f"vehicle: {text}", STATUS_MESSAGE_MS)
+        if kind == "statustext":  # the vehicle's words: shown, never obeyed (printable)
+            text = printable(getattr(payload, "text", str(payload)))
+            held = self._events.vehicle_lines.held_back()
+            more = f" ({more_messages(held)} not shown)" if held else ""
+            self.statusBar().showMessage(f"vehicle: {text}{more}", STATUS_MESSAGE_MS)
         elif kind == "command_result":
             if isinstance(payload, tuple) and payload and payload[0] == "force_disarm":
                 return  # an ack is no proof (any GCS's, or spoofed): the heartbeat says it
-            self.statusBar().showMessage(_command_text(payload), STATUS_MESSAGE_MS)
+            self.statusBar().showMessage(printable(_command_text(payload)), STATUS_MESSAGE_MS)
             if isinstance(payload, tuple) and payload[0] == "set_mode":
                 self.connections.set_mode_status(str(getattr(payload[1], "text", payload[1])))
             elif isinstance(payload, str):  # a refusal before sending (unknown mode name)
@@ -906,7 +917,7 @@ class MainWindow(QMainWindow):
         elif kind == "log_error":
             self.statusBar().showMessage(f"session log: {payload}", STATUS_MESSAGE_MS)
         elif kind == "notice":  # the authority's refusals, said when they change
-            self.statusBar().showMessage(str(payload), STATUS_MESSAGE_MS)
+            self.statusBar().showMessage(printable(payload), STATUS_MESSAGE_MS)
         elif kind == "transition" and isinstance(payload, tuple) and len(payload) == 3:
             if self._estop_pending_note:
                 return  # "E-STOP sent: waiting for the vehicle..." stays until it confirms
@@ -1014,7 +1025,8 @@ class MainWindow(QMainWindow):
                 for part in (snap.safety_reason, control.estop_detail, control.next_step)
                 if part
             )
-        self.banner.set_state(state, reason, armed=snap.vehicle.armed)
+        # The reason may quote the vehicle (an e-stop denied "by the vehicle: <its words>").
+        self.banner.set_state(state, printable(reason), armed=snap.vehicle.armed)
         self._refresh_alarm(snap)
         if control is not None:
             self._show_control(control)

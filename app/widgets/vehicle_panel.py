@@ -7,6 +7,7 @@ Takes a `VehicleState` snapshot; never talks to the link.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (
@@ -18,7 +19,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.core.types import VehicleState
+from app.core.text import LineBudget, more_messages, printable
+from app.core.types import StatusText, VehicleState
 from app.widgets.attitude_indicator import AttitudeIndicator
 from app.widgets.value_label import ValueLabel
 
@@ -52,7 +54,11 @@ class VehiclePanel(QWidget):
         self.statustext.setObjectName("statustext")
         self.statustext.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         self.statustext.setMaximumHeight(110)
-        self._last_statustext: tuple = ()
+        # The vehicle's words: escaped (app.core.text.printable), at most 20 new lines a
+        # second, the rest counted ("312 more messages"); newest first.
+        self._text_budget = LineBudget()
+        self._last_seen: StatusText | None = None
+        self._shown: deque[str] = deque(maxlen=STATUSTEXT_LINES)
         self._grid = grid
         # Wide: horizon over the numbers. Compact (a short screen): horizon beside them.
         self._top = QBoxLayout(QBoxLayout.Direction.TopToBottom)
@@ -84,7 +90,7 @@ class VehiclePanel(QWidget):
         speed = v.groundspeed if v.groundspeed else math.hypot(v.vx, v.vy)
         _set_text(self.values["speed"], f"{speed:.1f} m/s")
         _set_text(self.values["climb"], f"{v.climb + 0.0:+.1f} m/s")
-        _set_text(self.values["mode"], v.mode or "—")
+        _set_text(self.values["mode"], printable(v.mode, 40) if v.mode else "—")
         self._set_flag("armed", "ARMED" if v.armed else "disarmed", "warn" if v.armed else "")
         if v.link_up:
             link = f"up ({v.autopilot})" if v.autopilot != "unknown" else "up"
@@ -109,13 +115,29 @@ class VehiclePanel(QWidget):
             label.style().polish(label)
 
     def _set_statustext(self, messages: tuple) -> None:
-        recent = tuple(messages[-STATUSTEXT_LINES:])
-        if recent == self._last_statustext:
-            return
-        self._last_statustext = recent
-        self.statustext.clear()
-        for m in reversed(recent):
+        new = list(messages)
+        if self._last_seen is not None:
+            for i in range(len(new) - 1, -1, -1):
+                if new[i] == self._last_seen:
+                    new = new[i + 1 :]
+                    break
+        if new:
+            self._last_seen = new[-1]
+        changed = False
+        held = self._text_budget.held_back()
+        if held:
+            self._shown.append(more_messages(held))
+            changed = True
+        for m in new:
+            if not self._text_budget.admit():
+                continue
             severity = (
                 _SEVERITY[m.severity] if 0 <= m.severity < len(_SEVERITY) else str(m.severity)
             )
-            self.statustext.addItem(f"{severity}: {m.text}")
+            self._shown.append(f"{severity}: {printable(m.text, 200)}")
+            changed = True
+        if not changed:
+            return
+        self.statustext.clear()
+        for line in reversed(self._shown):
+            self.statustext.addItem(line)
