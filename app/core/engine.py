@@ -31,6 +31,7 @@ from app.core.link import (
     read_signing_key,
 )
 from app.core.logs.session_log import LogStatus, SessionLog, device_to_dict
+from app.core.logs.story import SessionEvents
 from app.core.processing.pipeline import Pipeline
 from app.core.processing.profiles import (
     Profile,
@@ -230,6 +231,9 @@ class CockpitCore:
         self._forced: list[Profile] = []
         self._devices: dict[str, DeviceStatus] = {}
         self._listeners: list[Callable[[str, Any], None]] = []
+        # The vehicle's story (link lost / regained, vehicle changed, arm, failsafe, e-stop...)
+        # as event rows in the session log, by event kind (app/core/logs/story.py).
+        self.add_listener(SessionEvents(lambda: self.session_log))
         self._batch_listeners: list[Callable[[InputBatch], None]] = []
         self._latest_frame: ControlFrame | None = None
         self._round_frame: ControlFrame | None = None  # newest frame of this loop round

@@ -45,6 +45,7 @@ NUMERIC_COLUMNS: tuple[str, ...] = (
     "veh_pitch_deg",
     "veh_yaw_deg",
     "veh_alt_m",
+    "veh_armed",
 )
 TEXT_COLUMNS: tuple[str, ...] = ("safety", "outcome", "protocol", "veh_mode")
 REQUIRED_COLUMNS: tuple[str, ...] = ("t_s", "row")
@@ -126,6 +127,21 @@ class Transition:
     after: str
 
 
+@dataclass(frozen=True, slots=True)
+class StoryCounts:
+    """What happened to the vehicle, counted from event rows (docs/log-format.md)."""
+
+    link_losses: int = 0
+    link_losses_armed: int = 0  # the last frame row before the loss showed the vehicle armed
+    links_regained: int = 0
+    vehicle_changes: int = 0
+    arm_requests: int = 0
+    arm_refusals: int = 0
+    arms: int = 0
+    vehicle_disarms: int = 0
+    estops_confirmed: int = 0
+
+
 @dataclass
 class LogAnalysis:
     path: Path
@@ -147,6 +163,7 @@ class LogAnalysis:
     rest_band: float
     rest_min_s: float
     warnings: list[str] = field(default_factory=list)
+    story: StoryCounts = field(default_factory=lambda: StoryCounts())
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (what `analyze --json` prints); a number that is not finite
@@ -169,6 +186,7 @@ class LogAnalysis:
             "rest_definition": {"band": self.rest_band, "min_s": self.rest_min_s},
             "estops": self.estops,
             "failsafes": self.failsafes,
+            **asdict(self.story),
             "transitions": [asdict(t) for t in self.transitions],
             "events": [asdict(e) for e in self.events],
             "rows_dropped": self.rows_dropped,
@@ -527,6 +545,47 @@ def safety_transitions(t_s: np.ndarray, states: list[str]) -> list[Transition]:
     return transitions
 
 
+PAIR_S = 1.0  # a safety transition and its event row this close together are one occurrence
+
+
+def _paired(transition_times: list[float], event_times: list[float]) -> int:
+    """Occurrences: every event, plus every transition with no event within PAIR_S of it (a
+    log written before the event kind existed has only the transition)."""
+    lone = sum(1 for t in transition_times if not any(abs(t - e) <= PAIR_S for e in event_times))
+    return len(event_times) + lone
+
+
+def story_counts(events: list[LogEvent], t_s: np.ndarray, armed: np.ndarray) -> StoryCounts:
+    """Counts of the vehicle's story from the event rows; `armed` (the veh_armed column, NaN
+    where empty) tells whether a link loss happened in flight."""
+    kinds = [e.kind for e in events]
+    losses = [e for e in events if e.kind == "link_lost"]
+    losses_armed = 0
+    for event in losses:
+        before = int(np.searchsorted(t_s, event.t_s, side="right")) - 1
+        if before >= 0 and armed.size > before and armed[before] == 1:
+            losses_armed += 1
+    regained = 0
+    lost = False
+    for kind in kinds:
+        if kind == "link_lost":
+            lost = True
+        elif kind == "link_up" and lost:
+            regained += 1
+            lost = False
+    return StoryCounts(
+        link_losses=len(losses),
+        link_losses_armed=losses_armed,
+        links_regained=regained,
+        vehicle_changes=kinds.count("vehicle_changed"),
+        arm_requests=kinds.count("arm_requested"),
+        arm_refusals=kinds.count("arm_refused"),
+        arms=kinds.count("armed"),
+        vehicle_disarms=kinds.count("vehicle_disarmed"),
+        estops_confirmed=kinds.count("estop_confirmed"),
+    )
+
+
 def analyze(
     data: LogData, *, rest_band: float = DEFAULT_REST_BAND, rest_min_s: float = DEFAULT_REST_MIN_S
 ) -> LogAnalysis:
@@ -563,9 +622,16 @@ def analyze(
         latency_us=latency_summary(latencies.tolist()),
         jitter=jitter,
         transitions=transitions,
-        estops=sum(1 for t in transitions if t.after == "ESTOP"),
-        failsafes=sum(1 for t in transitions if t.after == "FAILSAFE"),
+        estops=_paired(
+            [t.t_s for t in transitions if t.after == "ESTOP"],
+            [e.t_s for e in data.events if e.kind == "estop"],
+        ),
+        failsafes=_paired(
+            [t.t_s for t in transitions if t.after == "FAILSAFE"],
+            [e.t_s for e in data.events if e.kind == "failsafe"],
+        ),
         events=list(data.events),
+        story=story_counts(data.events, data.t_s, data.column("veh_armed")),
         rows_dropped=dropped if isinstance(dropped, int) else None,
         started_utc=_text_or_none(sidecar.get("started_utc")),
         app_version=_text_or_none(sidecar.get("app_version")),
@@ -635,8 +701,21 @@ def format_text(result: LogAnalysis) -> str:
             )
     else:
         out.append("    no controls with a logged source")
-    out.append(f"  e-stops       {result.estops}")
+    story = result.story
+    out.append(
+        f"  e-stops       {result.estops}"
+        + (f"  (confirmed disarmed {story.estops_confirmed})" if story.estops_confirmed else "")
+    )
     out.append(f"  failsafes     {result.failsafes}")
+    out.append(
+        f"  link losses   {story.link_losses}  ({story.link_losses_armed} while armed, "
+        f"regained {story.links_regained})"
+    )
+    out.append(f"  vehicle changes {story.vehicle_changes}")
+    out.append(
+        f"  arm refusals  {story.arm_refusals}  (requests {story.arm_requests}, "
+        f"armed {story.arms}, disarmed by the vehicle {story.vehicle_disarms})"
+    )
     for tr in result.transitions:
         out.append(f"    {tr.t_s:10.3f} s  {tr.before} → {tr.after}")
     if result.events:
