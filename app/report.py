@@ -1,4 +1,6 @@
-"""PNG report of one session log: raw vs filtered traces per control, latency histogram, safety
+"""PNG report of one session log: raw vs filtered traces per control, the vehicle's altitude
+with its armed state and the story's events marked (link lost / regained, vehicle changed, arm
+requested / refused / armed, vehicle-side disarm, failsafe, e-stop), latency histogram, safety
 state timeline. Drawn with QPainter on a QImage, so it runs offscreen (QT_QPA_PLATFORM=offscreen)
 with no window and no display.
 
@@ -7,6 +9,9 @@ It lives in `app/`, not next to the analysis in `app/core/logs/`, because drawin
 and `app/core` never imports Qt (the headless bridge runs without it).
 Long logs are reduced to a min/max envelope per pixel column in numpy, so spikes stay visible
 and drawing cost depends on the picture size, not the log length.
+Labels never overlap: each is measured with the font's metrics and placed by `place_labels`
+(the next free row, or left out when none is free); every text drawn is recorded with its
+rectangle (`render_report(..., drawn=[...])`), which is how the tests check it.
 """
 
 from __future__ import annotations
@@ -16,9 +21,19 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt
-from PySide6.QtGui import QColor, QFont, QGuiApplication, QImage, QPainter, QPen, QPolygonF
+from PySide6.QtGui import (
+    QColor,
+    QFont,
+    QFontMetricsF,
+    QGuiApplication,
+    QImage,
+    QPainter,
+    QPen,
+    QPolygonF,
+)
 
-from app.core.logs.analysis import MAX_ABS_TIME_S, LogAnalysis, LogData
+from app.core.logs.analysis import MAX_ABS_TIME_S, LogAnalysis, LogData, LogEvent
+from app.core.text import printable
 from app.core.types import ONE_SIDED_ROLES, ROLES
 
 MARGIN_LEFT = 70
@@ -27,6 +42,9 @@ TITLE_HEIGHT = 56
 TRACE_HEIGHT = 150
 HIST_HEIGHT = 200
 TIMELINE_HEIGHT = 70
+VEHICLE_HEIGHT = 245  # label rows for the events, then the altitude plot
+EVENT_LABEL_ROWS = 5
+LABEL_ROW_H = 15
 GAP = 34
 
 BACKGROUND = QColor("#ffffff")
@@ -39,6 +57,23 @@ STATE_COLOURS = {
     "ENGAGED": QColor("#2e9e44"),
     "ESTOP": QColor("#d32f2f"),
     "FAILSAFE": QColor("#f57c00"),
+}
+ALT_COLOUR = QColor("#37474f")
+ARMED_FILL = QColor("#ffd8d8")
+ARMED_TEXT = QColor("#c62828")
+# The story's events on the altitude plot: kind -> (label, colour).
+STORY_MARKS: dict[str, tuple[str, QColor]] = {
+    "link_lost": ("link lost", QColor("#d32f2f")),
+    "link_up": ("link up", QColor("#2e7d32")),
+    "vehicle_changed": ("vehicle changed", QColor("#6a1b9a")),
+    "arm_requested": ("arm asked", QColor("#1565c0")),
+    "arm_refused": ("arm refused", QColor("#ad1457")),
+    "armed": ("armed", QColor("#1565c0")),
+    "vehicle_disarmed": ("disarmed by vehicle", QColor("#5d4037")),
+    "failsafe": ("failsafe", QColor("#f57c00")),
+    "failsafe_end": ("failsafe over", QColor("#f57c00")),
+    "estop": ("E-STOP", QColor("#d32f2f")),
+    "estop_confirmed": ("e-stop confirmed", QColor("#d32f2f")),
 }
 
 
@@ -74,24 +109,66 @@ def envelope(
     return np.nonzero(used)[0], lo[used], hi[used]
 
 
+def place_labels(
+    labels: list[tuple[str, float]],
+    metrics: QFontMetricsF,
+    area: QRectF,
+    taken: list[QRectF] | None = None,
+) -> list[tuple[str, QRectF]]:
+    """Rectangles for labels anchored at x (left edge at x + 3, or right edge at x - 3 when it
+    would leave `area`), each on the first row of `area` (rows of the font's height, top down)
+    where it overlaps no rectangle in `taken` or placed before it. A label with no free row is
+    left out. Pure layout: returns (text, rect), rect.top() is the row's top."""
+    placed: list[tuple[str, QRectF]] = []
+    occupied = list(taken or [])
+    row_h = max(metrics.height(), 1.0)
+    rows = max(int(area.height() // row_h), 1)
+    for text, x in labels:
+        w = metrics.horizontalAdvance(text)
+        left = x + 3 if x + 3 + w <= area.right() else x - 3 - w
+        left = min(max(left, area.left()), max(area.right() - w, area.left()))
+        for row in range(rows):
+            rect = QRectF(left, area.top() + row * row_h, w, row_h)
+            if not any(rect.intersects(other) for other in occupied):
+                placed.append((text, rect))
+                occupied.append(rect)
+                break
+    return placed
+
+
 class _Painter:
-    def __init__(self, image: QImage) -> None:
+    def __init__(self, image: QImage, drawn: list[tuple[str, str, QRectF]] | None = None) -> None:
         self.image = image
         self.p = QPainter(image)
         self.p.setRenderHint(QPainter.RenderHint.Antialiasing, True)
         self.font = QFont()
         self.font.setPixelSize(12)
         self.p.setFont(self.font)
+        self.section = ""
+        self.drawn = drawn if drawn is not None else []
+
+    def metrics(self, size: int = 12) -> QFontMetricsF:
+        font = QFont(self.font)
+        font.setPixelSize(size)
+        return QFontMetricsF(font)
 
     def text(self, x: float, y: float, s: str, colour: QColor = TEXT, size: int = 12) -> None:
+        """`s` with its baseline at y; its rectangle is recorded in `drawn`."""
         if size != self.font.pixelSize():
             font = QFont(self.font)
             font.setPixelSize(size)
             self.p.setFont(font)
+        metrics = QFontMetricsF(self.p.font())
+        rect = QRectF(x, y - metrics.ascent(), metrics.horizontalAdvance(s), metrics.height())
+        self.drawn.append((self.section, s, rect))
         self.p.setPen(colour)
         self.p.drawText(QPointF(x, y), s)
         if size != self.font.pixelSize():
             self.p.setFont(self.font)
+
+    def text_in(self, rect: QRectF, s: str, colour: QColor = TEXT, size: int = 12) -> None:
+        """`s` in a rectangle from `place_labels` (its top = the row's top)."""
+        self.text(rect.left(), rect.top() + self.metrics(size).ascent(), s, colour, size)
 
     def frame(self, rect: QRectF) -> None:
         self.p.setPen(QPen(GRID, 1))
@@ -160,17 +237,43 @@ def nice_ticks(lo: float, hi: float, target: int = 5) -> list[float]:
     return [round(i * step, decimals) + 0.0 for i in range(first, last + 1)]
 
 
+def _tick_labels(
+    painter: _Painter, ticks: list[tuple[float, str]], baseline: float, rect: QRectF
+) -> None:
+    """Labels centred under their ticks, kept inside [rect.left, rect.right]; a label that
+    would touch the one before it is left out (its tick stays)."""
+    metrics = painter.metrics()
+    last_right = -math.inf
+    for x, label in ticks:
+        w = metrics.horizontalAdvance(label)
+        left = min(max(x - w / 2, rect.left()), rect.right() - w)
+        if left < last_right + 4:
+            continue
+        painter.text(left, baseline, label)
+        last_right = left + w
+
+
 def _time_axis(painter: _Painter, rect: QRectF, t0: float, t1: float) -> None:
     span = max(t1 - t0, 1e-9)
+    ticks = []
     for tick in nice_ticks(t0, t1, target=8):
         x = rect.left() + (tick - t0) / span * rect.width()
         painter.p.setPen(QPen(GRID, 1))
         painter.p.drawLine(QPointF(x, rect.top()), QPointF(x, rect.bottom()))
-        painter.text(x - 12, rect.bottom() + 14, f"{tick:g}")
+        ticks.append((x, f"{tick:g}"))
+    _tick_labels(painter, ticks, rect.bottom() + 14, rect)
 
 
-def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: int = 1600) -> Path:
-    """Draw the report for `data` / `analysis` into the PNG `path` and return it.
+def render_report(
+    data: LogData,
+    analysis: LogAnalysis,
+    path: Path,
+    *,
+    width: int = 1600,
+    drawn: list[tuple[str, str, QRectF]] | None = None,
+) -> Path:
+    """Draw the report for `data` / `analysis` into the PNG `path` and return it. `drawn`, if
+    given, receives (section, text, rectangle) for every text drawn.
 
     Raises ReportError when there is nothing to draw or the file cannot be written."""
     path = Path(path)
@@ -191,15 +294,19 @@ def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: in
     height = (
         TITLE_HEIGHT
         + len(roles) * (TRACE_HEIGHT + GAP)
+        + VEHICLE_HEIGHT
+        + GAP
         + HIST_HEIGHT
         + GAP
+        + 8
         + TIMELINE_HEIGHT
         + GAP
         + 10
     )
     image = QImage(width, height, QImage.Format.Format_RGB32)
     image.fill(BACKGROUND)
-    painter = _Painter(image)
+    painter = _Painter(image, drawn)
+    painter.section = "title"
     plot_w = width - MARGIN_LEFT - MARGIN_RIGHT
     t = data.t_s
     t0, t1 = float(np.min(t)), float(np.max(t))
@@ -212,11 +319,13 @@ def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: in
         44,
         f"{analysis.frames} frames over {analysis.duration_s:.1f} s, {analysis.sent} sent; "
         f"latency p50 {_fmt(lat['p50'])} / p95 {_fmt(lat['p95'])} / p99 {_fmt(lat['p99'])} µs; "
-        f"{analysis.estops} e-stops, {analysis.failsafes} failsafes"
+        f"{analysis.estops} e-stops, {analysis.failsafes} failsafes, "
+        f"{analysis.story.link_losses} link losses, {analysis.story.arm_refusals} arm refusals"
         + (f"; {len(analysis.warnings)} warnings" if analysis.warnings else ""),
     )
     y = TITLE_HEIGHT
     for role in roles:
+        painter.section = f"trace:{role}"
         rect = QRectF(MARGIN_LEFT, y + 18, plot_w, TRACE_HEIGHT - 18)
         one_sided = role in ONE_SIDED_ROLES
         y_range = (0.0, 1.0) if one_sided else (-1.0, 1.0)
@@ -231,8 +340,13 @@ def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: in
         painter.trace(rect, t, data.column(f"{role}_norm"), (t0, t1), y_range, NORM_COLOUR)
         painter.trace(rect, t, data.column(f"{role}_final"), (t0, t1), y_range, FINAL_COLOUR)
         y += TRACE_HEIGHT + GAP
+    painter.section = "vehicle"
+    _vehicle_story(painter, data, QRectF(MARGIN_LEFT, y + 18, plot_w, VEHICLE_HEIGHT - 18), t0, t1)
+    y += VEHICLE_HEIGHT + GAP
+    painter.section = "histogram"
     _latency_histogram(painter, data, analysis, QRectF(MARGIN_LEFT, y + 18, plot_w, HIST_HEIGHT))
-    y += HIST_HEIGHT + GAP
+    y += HIST_HEIGHT + GAP + 8  # room for the axis labels under the bars
+    painter.section = "timeline"
     _state_timeline(
         painter, data, QRectF(MARGIN_LEFT, y + 18, plot_w, TIMELINE_HEIGHT - 18), t0, t1
     )
@@ -278,30 +392,108 @@ def _latency_histogram(
     for i, count in enumerate(counts.tolist()):
         h = count / peak * (rect.height() - 4)
         painter.p.drawRect(QRectF(rect.left() + i * bar_w, rect.bottom() - h, bar_w * 0.9, h))
-    for row, label in enumerate(("p50", "p95", "p99")):
-        value = lat[label]
+    labels: list[tuple[str, float]] = [(f"peak {peak} frames per bin", rect.left() + 3)]
+    for name in ("p50", "p95", "p99"):
+        value = lat[name]
         if value is None:
             continue
         x = rect.left() + min(float(value) / top, 1.0) * rect.width()
         painter.p.setPen(QPen(STATE_COLOURS["ESTOP"], 1, Qt.PenStyle.DashLine))
         painter.p.drawLine(QPointF(x, rect.top()), QPointF(x, rect.bottom()))
-        text_x = x + 3 if x < rect.right() - 90 else x - 85  # keep labels inside the plot
-        painter.text(
-            text_x,
-            rect.top() + 14 * (row + 1),
-            f"{label} {float(value):.0f}",
-            STATE_COLOURS["ESTOP"],
-        )
+        labels.append((f"{name} {float(value):.0f}", x))
+    # Measured and placed row by row inside the plot: p50 / p95 / p99 close together (or near
+    # the "peak" note) go on rows below one another instead of over each other.
+    area = QRectF(rect.left() + 3, rect.top() + 3, rect.width() - 6, rect.height() - 6)
+    for text, box in place_labels(labels, painter.metrics(), area):
+        painter.p.setPen(Qt.PenStyle.NoPen)
+        painter.p.setBrush(BACKGROUND)
+        painter.p.drawRect(box)  # readable over the bars
+        painter.text_in(box, text, TEXT if text.startswith("peak") else STATE_COLOURS["ESTOP"])
+    ticks = []
     for tick in nice_ticks(0.0, top):
         x = rect.left() + tick / top * rect.width()
         painter.p.setPen(QPen(GRID, 1))
         painter.p.drawLine(QPointF(x, rect.bottom()), QPointF(x, rect.bottom() + 4))
-        label = f"{tick:g}"
-        # centred under its tick, kept inside the plot at both ends
-        half = 3.5 * len(label)
-        text_x = min(max(x - half, rect.left()), rect.right() - 2 * half)
-        painter.text(text_x, rect.bottom() + 16, label)
-    painter.text(rect.left() + 6, rect.top() + 14, f"peak {peak} frames per bin")
+        ticks.append((x, f"{tick:g}"))
+    _tick_labels(painter, ticks, rect.bottom() + 16, rect)
+
+
+def story_events(events: list[LogEvent]) -> list[LogEvent]:
+    """The events the altitude plot marks (STORY_MARKS kinds), in time order."""
+    return sorted((e for e in events if e.kind in STORY_MARKS), key=lambda e: e.t_s)
+
+
+def _vehicle_story(painter: _Painter, data: LogData, rect: QRectF, t0: float, t1: float) -> None:
+    """Altitude over time, armed stretches shaded, the story's events as marked lines with
+    their labels on rows above the plot (placed so that none overlaps another)."""
+    painter.text(
+        rect.left(), rect.top() - 6, "vehicle: altitude (m), armed (shaded), events", size=13
+    )
+    label_area = QRectF(rect.left(), rect.top(), rect.width(), EVENT_LABEL_ROWS * LABEL_ROW_H)
+    plot = QRectF(
+        rect.left(), label_area.bottom() + 4, rect.width(), rect.height() - label_area.height() - 4
+    )
+    span = max(t1 - t0, 1e-9)
+
+    def to_x(t: float) -> float:
+        return min(max(plot.left() + (t - t0) / span * plot.width(), plot.left()), plot.right())
+
+    armed = data.column("veh_armed")
+    alt = data.column("veh_alt_m")
+    t = data.t_s
+    # Armed stretches: runs of veh_armed == 1, each to the next row's time.
+    painter.p.setPen(Qt.PenStyle.NoPen)
+    painter.p.setBrush(ARMED_FILL)
+    on = armed == 1
+    i = 0
+    n = len(on)
+    while i < n:
+        if not on[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and on[j + 1]:
+            j += 1
+        end_t = float(t[j + 1]) if j + 1 < n else float(t[j])
+        a, b = to_x(float(t[i])), to_x(end_t)
+        painter.p.drawRect(QRectF(a, plot.top(), max(b - a, 1.0), plot.height()))
+        i = j + 1
+    painter.frame(plot)
+    _time_axis(painter, plot, t0, t1)
+    finite = alt[np.isfinite(alt)]
+    if len(finite):
+        lo = min(0.0, float(finite.min()))
+        hi = max(float(finite.max()), lo + 1.0)
+        hi += 0.05 * (hi - lo)
+        for tick in nice_ticks(lo, hi, target=4):
+            ty = plot.bottom() - (tick - lo) / (hi - lo) * plot.height()
+            painter.hline(plot, ty)
+            painter.text(8, ty + 4, f"{tick:g} m")
+        painter.trace(plot, t, alt, (t0, t1), (lo, hi), ALT_COLOUR)
+    else:
+        painter.text(plot.left() + 10, plot.center().y(), "no vehicle telemetry in this log")
+    marks = story_events(data.events)
+    labels: list[tuple[str, float]] = []
+    colours: dict[str, QColor] = {}
+    for event in marks:
+        name, colour = STORY_MARKS[event.kind]
+        x = to_x(event.t_s)
+        painter.p.setPen(QPen(colour, 1.2, Qt.PenStyle.DashLine))
+        painter.p.drawLine(QPointF(x, label_area.top()), QPointF(x, plot.bottom()))
+        text = f"{name} {event.t_s:.1f}s"
+        labels.append((text, x))
+        colours[text] = colour
+    placed = place_labels(labels, painter.metrics(), label_area)
+    for text, box in placed:
+        painter.p.setPen(Qt.PenStyle.NoPen)
+        painter.p.setBrush(BACKGROUND)
+        painter.p.drawRect(box)  # the label reads over the marker lines of its neighbours
+        painter.text_in(box, printable(text), colours[text])
+    if len(placed) < len(labels):  # on the title's line, at the right
+        note = f"{len(labels) - len(placed)} more events not labelled (see `analyze`)"
+        w = painter.metrics().horizontalAdvance(note)
+        painter.text(rect.right() - w, rect.top() - 6, note)
+    painter.text(plot.left() + 4, plot.bottom() - 6, "■ armed", ARMED_TEXT)
 
 
 def _state_timeline(painter: _Painter, data: LogData, rect: QRectF, t0: float, t1: float) -> None:

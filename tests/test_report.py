@@ -110,3 +110,94 @@ def test_histogram_ticks_for_the_old_quarter_values() -> None:
 
     assert nice_ticks(0.0, 1237.0) == [0.0, 200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0]
     assert nice_ticks(0.0, 1.0) == [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
+
+
+# ------------------------------------------------------ issue 19 case 10, issue 20 item 11
+def write_story_log(directory: Path, latency_us: int | None = 420) -> Path:
+    """A flight: climbs armed to ~20 m, loses the link, is e-stopped, falls, disarms.
+    `latency_us` constant: p50, p95 and p99 all fall on one value (their labels compete)."""
+    from app.core.types import VehicleState
+
+    log = SessionLog(directory, clock=lambda: BASE_NS)
+    path = log.open({})
+    story = {
+        100: ("arm_requested", "operator"),
+        104: ("arm_refused", "vehicle says: PreArm: Gyros inconsistent"),
+        150: ("arm_requested", "operator"),
+        155: ("armed", "seen in the heartbeat"),
+        600: ("link_lost", "no message from the vehicle for 1.5 s"),
+        620: ("link_up", "vehicle system 1 (px4), mode POSCTL, armed"),
+        700: ("vehicle_changed", "system 1 rebooted"),
+        800: ("estop", "SIGUSR1"),
+        806: ("estop_confirmed", "vehicle disarmed (seen in its heartbeat)"),
+        807: ("failsafe", "stick lost: land"),
+        808: ("failsafe_end", "landed"),
+    }
+    for i in range(1000):
+        t_ns = BASE_NS + i * 20_000_000
+        armed = 155 <= i < 806
+        alt = (
+            0.0 if i < 200 else min(20.0, (i - 200) * 0.1) if i < 800 else max(0.0, 20 - (i - 800))
+        )
+        frame = ControlFrame(0.0, 0.0, 0.0, 0.3, 0, t_ns, i + 1, normalised={"throttle": 0.3})
+        vehicle = VehicleState(link_up=True, armed=armed, alt_m=alt, t_heartbeat_ns=1)
+        sent = FrameResult(frame, "sent", t_ns + (latency_us or 0) * 1000, payload={})
+        log.write_frame(frame, sent if latency_us else None, "ENGAGED", vehicle)
+        if i in story:
+            log._clock = lambda t=t_ns: t  # the event at this frame's time
+            log.note_event(*story[i])
+            log._clock = lambda: BASE_NS
+    log.close()
+    return path
+
+
+def near_pixels(image: QImage, colour, within: int = 40) -> int:
+    r0, g0, b0 = colour.red(), colour.green(), colour.blue()
+    count = 0
+    for y in range(0, image.height(), 2):
+        for x in range(0, image.width(), 2):
+            p = image.pixel(x, y)
+            r, g, b = (p >> 16) & 0xFF, (p >> 8) & 0xFF, p & 0xFF
+            if abs(r - r0) + abs(g - g0) + abs(b - b0) <= within:
+                count += 1
+    return count
+
+
+def overlaps(rects) -> list:
+    return [
+        (a[1], b[1])
+        for a, b in itertools.combinations(rects, 2)
+        if a[2].intersected(b[2]).width() > 0.5 and a[2].intersected(b[2]).height() > 0.5
+    ]
+
+
+def test_report_draws_altitude_armed_and_the_story_events(tmp_path: Path) -> None:
+    from app.report import ALT_COLOUR, ARMED_FILL, STORY_MARKS
+
+    data, result = analyze_file(write_story_log(tmp_path))
+    drawn: list = []
+    out = render_report(data, result, tmp_path / "story.png", width=1400, drawn=drawn)
+    image = QImage(str(out))
+    assert near_pixels(image, ALT_COLOUR) > 100  # the altitude trace (antialiased)
+    assert colour_pixels(image, ARMED_FILL) > 2000  # the armed stretch, shaded
+    vehicle = [d for d in drawn if d[0] == "vehicle"]
+    texts = " | ".join(d[1] for d in vehicle)
+    for kind in ("link_lost", "arm_refused", "estop", "vehicle_changed", "failsafe"):
+        assert STORY_MARKS[kind][0] in texts, texts
+    # Events 0.02-0.12 s apart at 806-808: labels on rows of their own, never on top of another.
+    assert overlaps(vehicle) == [], overlaps(vehicle)
+    assert all(d[2].left() >= 0 and d[2].right() <= image.width() for d in drawn)
+    assert "link losses" in " ".join(d[1] for d in drawn if d[0] == "title")
+
+
+def test_histogram_labels_never_overlap(tmp_path: Path) -> None:
+    """p50, p95 and p99 on one value, next to the "peak" note at the left edge (constant small
+    latency): every label measured and placed apart; the same with latencies at the right."""
+    for latency in (3, 420):
+        data, result = analyze_file(write_story_log(tmp_path / str(latency), latency))
+        drawn: list = []
+        render_report(data, result, tmp_path / f"h{latency}.png", width=900, drawn=drawn)
+        hist = [d for d in drawn if d[0] == "histogram"]
+        assert {"p50", "p95", "p99"} <= {d[1].split()[0] for d in hist}, hist
+        assert overlaps(hist) == [], overlaps(hist)
+        assert overlaps(drawn) == [], overlaps(drawn)  # nor across sections
