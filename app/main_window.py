@@ -906,9 +906,9 @@ class MainWindow(QMainWindow):
                 return  # an ack is no proof (any GCS's, or spoofed): the heartbeat says it
             self.statusBar().showMessage(printable(_command_text(payload)), STATUS_MESSAGE_MS)
             if isinstance(payload, tuple) and payload[0] == "set_mode":
-                self.connections.set_mode_status(str(getattr(payload[1], "text", payload[1])))
+                self.connections.set_mode_status(printable(getattr(payload[1], "text", payload[1])))
             elif isinstance(payload, str):  # a refusal before sending (unknown mode name)
-                self.connections.set_mode_status(payload)
+                self.connections.set_mode_status(printable(payload))
         elif kind == "mode_request" and isinstance(payload, tuple) and len(payload) == 2:
             asked, name = payload
             text = f"asking the vehicle for mode {name}" + (f" ({asked})" if asked != name else "")

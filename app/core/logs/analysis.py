@@ -27,6 +27,7 @@ import numpy as np
 
 from app.core import untrusted
 from app.core.logs.session_log import EVENT_ROW, FRAME_ROW, latency_summary
+from app.core.text import printable
 from app.core.types import CENTRED_ROLES, ROLES
 
 DEFAULT_REST_BAND = 0.02  # ± normalised units the value may wander and still be "at rest"
@@ -721,7 +722,9 @@ def format_text(result: LogAnalysis) -> str:
     if result.events:
         out.append(f"  events        {len(result.events)}")
         for event in result.events[:50]:
-            out.append(f"    {event.t_s:10.3f} s  {event.kind}: {event.detail}")
+            # A log is a file anyone may have written: its words are shown, never obeyed.
+            kind, detail = printable(event.kind), printable(event.detail)
+            out.append(f"    {event.t_s:10.3f} s  {kind}: {detail}")
         if len(result.events) > 50:
             out.append(f"    ... {len(result.events) - 50} more")
     return "\n".join(out)
