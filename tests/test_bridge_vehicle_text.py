@@ -50,8 +50,11 @@ def _flood(vehicle: VehicleDouble, stop: threading.Event, sent: list[int]) -> No
 @pytest.mark.slow
 def test_vehicle_text_flood_is_escaped_counted_and_does_not_slow_the_sticks(capsys):
     vehicle = VehicleDouble()
+    # Fixed 50 Hz: the stick stream's rate does not depend on how the demo sticks move, so the
+    # rates before and during the flood compare.
     proc = bridge(
         "--source", "demo", "--engage", "--mavlink", f"udpout:127.0.0.1:{vehicle.port}",
+        "--send-mode", "fixed", "--rate", "50",
     )  # fmt: skip
     reader = LineReader(proc.stdout)
     stop = threading.Event()
@@ -98,5 +101,5 @@ def test_vehicle_text_flood_is_escaped_counted_and_does_not_slow_the_sticks(caps
     assert any("\\x1b[2J\\x1b[31mDISARMED" in line for line in reader.lines)
     assert len(texts) <= 20 * (flood_s + 2) + 5, len(texts)
     assert more and all("more messages" in line for line in more)
-    # The control path: the stick stream keeps above half the 50 Hz keepalive (generous).
+    # The control path: the stick stream keeps above half its 50 Hz (generous).
     assert flood_rate >= 25.0, (quiet_rate, flood_rate)
