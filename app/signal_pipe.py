@@ -97,7 +97,17 @@ class SignalPipe:
 
 
 def is_bridge_command(argv: list[str]) -> bool:
-    """True when this command line runs `bridge`: its first word that is not an option."""
+    """True when this process is `motion-cockpit bridge ...` or `python -m app bridge ...`: the
+    program is ours (not, say, pytest importing app.cli with `-k bridge`) and its first word
+    that is not an option is `bridge`."""
+    if not argv:
+        return False
+    name = os.path.basename(argv[0])
+    ours = name.startswith("motion-cockpit") or (
+        name == "__main__.py" and os.path.basename(os.path.dirname(argv[0])) == "app"
+    )
+    if not ours:
+        return False
     for word in argv[1:]:
         if not word.startswith("-"):
             return word == "bridge"

@@ -159,10 +159,21 @@ def test_plain_launch_installs_the_handlers_before_anything_slow_is_loaded():
         _stop(proc)
 
 
+def test_only_our_program_running_bridge_takes_the_signals_early():
+    from app.signal_pipe import is_bridge_command
+
+    assert is_bridge_command(["/venv/bin/motion-cockpit", "bridge", "--engage"])
+    assert is_bridge_command(["/src/app/__main__.py", "bridge"])
+    assert not is_bridge_command(["/venv/bin/motion-cockpit"])  # the GUI
+    assert not is_bridge_command(["/venv/bin/motion-cockpit", "analyze", "bridge.csv"])
+    assert not is_bridge_command(["/venv/bin/pytest", "-k", "bridge"])  # not our program
+    assert not is_bridge_command([])
+
+
 def test_not_a_bridge_command_gets_its_signals_back():
     """`analyze`, `--help`, the GUI: the early handlers are only the bridge's."""
     code = (
-        "import signal, sys; sys.argv = ['motion-cockpit', 'bridge', '--bogus'];"
+        "import signal, sys; sys.argv = ['/venv/bin/motion-cockpit', 'bridge', '--bogus'];"
         "import app.cli as cli; "
         "assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL;"
         "cli.signal_pipe.release_early();"
