@@ -96,6 +96,22 @@ seconds = finite_number(0.0, MAX_SECONDS, lo_open=True, unit="s", name="seconds"
 seconds_or_zero = finite_number(0.0, MAX_SECONDS, unit="s", name="seconds")
 short_seconds = finite_number(0.05, 60.0, unit="s", name="seconds")
 fraction = finite_number(0.0, 1.0, lo_open=True, name="fraction")
+
+
+def stale_seconds(text: str) -> float:
+    """--stale-after: 0 switches the stale check off, else 0.05..60 s (a shorter threshold would
+    call every gap of a live stream a stall)."""
+    try:
+        if float(text) == 0.0:
+            return 0.0
+    except ValueError:
+        pass  # short_seconds says what is wrong with it
+    try:
+        return short_seconds(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (or 0 to switch the stale check off)") from None
+
+
 mavlink_id = finite_int(1, 255, name="system id")
 component_id = finite_int(0, 255, name="component id")
 # A positive finite number with no tighter range of its own (kept for options added elsewhere).

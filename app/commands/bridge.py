@@ -29,7 +29,7 @@ from app.commands._arguments import (
     rate_hz,
     rate_hz_or_off,
     seconds,
-    short_seconds,
+    stale_seconds,
 )
 from app.core.types import SafetyState, VehicleState
 
@@ -108,11 +108,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--stale-after",
-        type=short_seconds,
+        type=stale_seconds,
         default=2.0,
         metavar="S",
-        help="a device silent this long while held off-centre counts as stale (failsafe when "
-        "engaged; default 2)",
+        help="a stream source (evemu:-, a FIFO) silent this long while held off-centre counts "
+        "as stale (failsafe when engaged; default 2, 0 = off); an evdev device is never stale "
+        "for silence, the kernel reports its loss",
     )
     p.add_argument(
         "--system-id", type=mavlink_id, default=255, help="our GCS system id (default 255)"

@@ -51,7 +51,12 @@ from app.core.types import (
 
 log = logging.getLogger(__name__)
 
-INPUT_IDLE_S = 0.005
+# The input thread sleeps until its next real deadline (a device event, a timed source's next
+# event, a stale check) or one of these ticks, whichever is first; it never polls. Filters still
+# moving towards a held input (and spike-held jumps) need the short one; the authority's timers
+# (neutral hold, pending arm, force-disarm repeats at 10 Hz, the end of a failsafe) need 20 ms.
+FILTER_TICK_S = 0.005
+AUTHORITY_TICK_S = 0.02
 # While nothing comes from the devices in FAILSAFE / ESTOP (a lost stick sends no events), the
 # session log still gets a row this often, so the landing or the fall is in it.
 QUIET_LOG_PERIOD_NS = 20_000_000
@@ -405,9 +410,7 @@ class CockpitCore:
         self._input_alive = True
         try:
             while not (stop_event.is_set() or self._stop.is_set()):
-                # Short waits: spike-held samples, the neutral hold, the e-stop's force-disarm
-                # repeats and the one-shot automation need timers on this thread.
-                self.input_round(INPUT_IDLE_S)
+                self.input_round(FILTER_TICK_S if self.pipeline.settling else AUTHORITY_TICK_S)
         finally:
             self._input_alive = False
 
@@ -564,6 +567,11 @@ class CockpitCore:
         self._emit("transition", (old, new, reason))
 
     def _on_link_event(self, kind: str, detail: Any) -> None:
+        # Every vehicle fact wakes the input thread, whose authority then sees it at once (it
+        # does not wait for its next tick, and a short armed spell is not missed).
+        self.loop.wake()
+        if kind == "heartbeat":
+            return
         # Link loss needs no action here: the motion output parks by itself when telemetry goes
         # stale and eases back in when it returns; the authority sees it in its next tick.
         if kind == "command_result" and isinstance(detail, tuple) and detail[0] == "force_disarm":

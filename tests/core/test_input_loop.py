@@ -4,6 +4,7 @@ shutdown, and a recording replayed through loop + pipeline."""
 from __future__ import annotations
 
 import errno
+import os
 import threading
 import time
 from pathlib import Path
@@ -145,26 +146,107 @@ def test_source_and_callback_exceptions_do_not_kill_the_loop(caplog):
     loop.close()
 
 
-def test_stale_when_silent_off_centre_and_fresh_when_reporting_again():
-    loop, rec = make_loop(stale_after_s=0.1)
+class Stream:
+    """A live evemu stream (`evemu:-`): the recorder writes into a pipe, the app reads it. The
+    header is the Extreme 3D Pro fixture's; `report()` writes one report stamped `t_s`."""
+
+    def __init__(self):
+        text = (FIXTURES / "logitech-extreme-3d-pro.evemu").read_text()
+        header = "".join(line for line in text.splitlines(keepends=True) if line[:2] != "E:")
+        self.read_fd, self.write_fd = os.pipe()
+        os.write(self.write_fd, header.encode())
+        self.source = evemu.EvemuSource(self.read_fd, name="-")
+        self.t_s = 0.0
+
+    def report(self, x: int, dt_s: float = 0.01) -> None:
+        self.t_s += dt_s
+        stamp = f"{self.t_s:.6f}"
+        lines = [
+            f"E: {stamp} 0003 {code:04x} {value:04d}\n"
+            for code, value in ((0, x), (1, 512), (5, 128))
+        ]  # X as given, Y and twist centred
+        os.write(self.write_fd, "".join([*lines, f"E: {stamp} 0000 0000 0000\n"]).encode())
+
+    def close(self) -> None:
+        os.close(self.write_fd)
+
+
+def test_an_evdev_device_held_off_centre_is_never_stale():
+    """Issue 24: evdev reports only changes; a stick held hard over sends nothing, and the
+    kernel says when the device is gone. Silence is a steady hand, not a stale device."""
+    loop, rec = make_loop(stale_after_s=0.05)
     dev = fake_stick()
     src = EvdevSource(dev)
     loop.add_source(src)
-    dev.send((EV_ABS, 0, 512), (EV_SYN, SYN_REPORT, 0))
+    dev.send((EV_ABS, 0, 1000), (EV_SYN, SYN_REPORT, 0))  # held hard right, then nothing
+    loop.set_centred_axes(src.device_id, {0, 1})  # even where a profile names centred roles
+    t_end = time.monotonic() + 0.5
+    while time.monotonic() < t_end:
+        loop.run_once(0.05)
+    assert loop.batches == 1
+    assert "stale" not in [k for k, _ in rec.kinds()]
+    assert not loop.is_stale(src.device_id)
+    loop.close()
+
+
+def test_a_stream_silent_off_centre_goes_stale_and_fresh_when_reporting_again():
+    loop, rec = make_loop(stale_after_s=0.1)
+    stream = Stream()
+    loop.add_source(stream.source)
+    stream.report(512)
     t_end = time.monotonic() + 0.3
     while time.monotonic() < t_end:
         loop.run_once(0.05)
     assert "stale" not in [k for k, _ in rec.kinds()]  # centred and silent is fine
-    dev.send((EV_ABS, 0, 900), (EV_SYN, SYN_REPORT, 0))  # held hard right...
+    stream.report(900)  # held hard right, and the stream stalls
     t_sent = time.monotonic()
     assert spin(loop, lambda: any(e.kind == "stale" for e in rec.events), timeout_s=2.0)
     assert time.monotonic() - t_sent >= 0.09
-    assert loop.is_stale(src.device_id)
-    dev.send((EV_ABS, 0, 905), (EV_SYN, SYN_REPORT, 0))
+    assert loop.is_stale(stream.source.device_id)
+    assert "off-centre" in next(e.reason for e in rec.events if e.kind == "stale")
+    stream.report(905)
     assert spin(loop, lambda: rec.events[-1].kind == "fresh")
     kinds = [k for k, _ in rec.kinds()]
     assert kinds.index("fresh") > kinds.index("stale")
-    assert rec.batches[-1].events[0].value == 905
+    stream.close()
+    loop.close()
+
+
+def test_stale_after_zero_switches_the_check_off():
+    loop, rec = make_loop(stale_after_s=0.0)
+    stream = Stream()
+    loop.add_source(stream.source)
+    stream.report(1000)
+    t_end = time.monotonic() + 0.3
+    while time.monotonic() < t_end:
+        loop.run_once(0.05)
+    assert loop.batches >= 1
+    assert "stale" not in [k for k, _ in rec.kinds()]
+    stream.close()
+    loop.close()
+
+
+@pytest.mark.parametrize("position", [512, 1000])
+def test_a_silent_stream_past_its_stale_deadline_sleeps_instead_of_spinning(position):
+    """Issue 24: a deadline in the past is handled once. Before the fix a centred stream silent
+    past `stale_after` made every round poll with a zero timeout: 100 % of a core."""
+    loop, rec = make_loop(stale_after_s=0.05)
+    stream = Stream()
+    loop.add_source(stream.source)
+    stream.report(position)
+    assert spin(loop, lambda: loop.batches >= 1)
+    t_end = time.monotonic() + 0.15  # past the deadline: the one check happens here
+    while time.monotonic() < t_end:
+        loop.run_once(0.05)
+    rounds, cpu0, wall0 = 0, time.process_time(), time.monotonic()
+    while time.monotonic() - wall0 < 0.6:
+        loop.run_once(0.2)
+        rounds += 1
+    cpu = time.process_time() - cpu0
+    assert rounds <= 6, f"{rounds} rounds in 0.6 s: the loop is not waiting"
+    assert cpu < 0.3, f"{cpu:.2f} s of CPU in 0.6 s"
+    assert [k for k, _ in rec.kinds()].count("stale") == (1 if position == 1000 else 0)
+    stream.close()
     loop.close()
 
 
@@ -284,13 +366,15 @@ def test_replay_a_recording_through_loop_and_pipeline():
     loop.close()
 
 
-@pytest.mark.parametrize("code", [0, 1])
-def test_centred_axes_can_be_set_from_roles(code):
+@pytest.mark.parametrize("centred", [True, False])
+def test_centred_axes_can_be_set_from_roles(centred):
     loop, rec = make_loop(stale_after_s=0.05)
-    dev = fake_pedals()
-    src = EvdevSource(dev)
-    loop.add_source(src)
-    loop.set_centred_axes(src.device_id, {code})  # e.g. the profile says ABS_X is the rudder
-    dev.send((EV_ABS, code, 1000), (EV_SYN, SYN_REPORT, 0))
-    assert spin(loop, lambda: any(e.kind == "stale" for e in rec.events), timeout_s=1.0)
+    stream = Stream()
+    loop.add_source(stream.source)
+    # e.g. the profile says ABS_X is a throttle (rests at one end): no longer a centred axis
+    loop.set_centred_axes(stream.source.device_id, {0} if centred else {1})
+    stream.report(1000)
+    found = spin(loop, lambda: any(e.kind == "stale" for e in rec.events), timeout_s=0.5)
+    assert found is centred
+    stream.close()
     loop.close()

@@ -221,7 +221,9 @@ def test_link_lost_within_3_5_s_and_recovered(sim):
         revived = SimVehicle(f"udpin:127.0.0.1:{port}").start()
         try:
             assert wait_for(lambda: link.vehicle().link_up, 3.0)
-            assert [k for _t, k in events] == ["link_up", "link_lost", "link_up"]
+            kinds = [k for _t, k in events if k != "heartbeat"]
+            assert kinds == ["link_up", "link_lost", "link_up"]
+            assert "heartbeat" in [k for _t, k in events]
         finally:
             revived.stop()
     finally:

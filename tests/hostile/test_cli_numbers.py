@@ -33,6 +33,7 @@ BAD = [
     (["bridge", "--keepalive", "inf"], "--keepalive", "from 0 to 1000 Hz"),
     (["bridge", "--stale-after", "inf"], "--stale-after", "from 0.05 to 60 s"),
     (["bridge", "--stale-after", "1e300"], "--stale-after", "from 0.05 to 60 s"),
+    (["bridge", "--stale-after", "0.01"], "--stale-after", "or 0 to switch the stale check off"),
     (["bridge", "--duration", "nan"], "--duration", "not a finite number"),
     (["bridge", "--connect-timeout=-inf"], "--connect-timeout", "not a finite number"),
     (["bridge", "--system-id", "1" * 5000], "--system-id", "whole number from 1 to 255"),
@@ -87,6 +88,7 @@ def test_good_values_still_parse():
     )  # fmt: skip
     assert (args.rate, args.rate_cap, args.keepalive, args.stale_after) == (25, 1000, 0, 0.5)
     assert (args.system_id, args.component_id) == (255, 0)
+    assert parser.parse_args(["bridge", "--stale-after", "0"]).stale_after == 0.0  # check off
     args = parser.parse_args(["sim-vehicle", "--duration", "0", "--status-every", "0"])
     assert args.duration == 0.0
 

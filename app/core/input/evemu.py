@@ -660,6 +660,12 @@ class EvemuSource:
         if self._stream:
             os.set_blocking(fd, False)
 
+    @property
+    def can_stall(self) -> bool:
+        """A stream (pipe, FIFO, socket, stdin) can go silent without an end: the loop watches
+        it for staleness. A file cannot: it replays to its end and then reports it."""
+        return self._stream
+
     # -- reading ------------------------------------------------------------------------
     def _read_header(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

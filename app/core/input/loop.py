@@ -5,8 +5,11 @@ reads what is there, cuts the events into one `InputBatch` per SYN_REPORT and ha
 `on_batch`; SYN_DROPPED is recovered as the kernel documents it (drop up to and including the next
 SYN_REPORT, then resync from the device's state). It reports device presence and liveness as
 `DeviceEvent`s: added, lost (read error, unplug, recording ended), reattached (same replug key),
-stale (silent while held off-centre) and fresh. It never waits on the GUI, the disk or the
-network, never dies from a source's or a callback's exception, and imports no Qt.
+stale (silent while held off-centre, for a source that can stall without telling us: a stream
+such as `evemu:-`; an evdev device is never stale for being silent, the kernel says when it is
+gone) and fresh. Every wait is until the next real deadline; a deadline in the past is handled
+once, never re-polled. It never waits on the GUI, the disk or the network, never dies from a
+source's or a callback's exception, and imports no Qt.
 """
 
 from __future__ import annotations
@@ -45,6 +48,14 @@ _IDLE_TIMEOUT_S = 1.0
 _STICK_CENTRED = frozenset(
     {devices.ABS_X, devices.ABS_Y, devices.ABS_RX, devices.ABS_RY, devices.ABS_RZ}
 )
+
+
+def can_stall(source: Source) -> bool:
+    """A source that can fall silent without telling us (a stream: `evemu:-`, a FIFO, a remote
+    recorder), so silence while held off-centre means stale. An evdev device reports only
+    changes and the kernel tells us when it is gone (ENODEV, hotplug): a still hand is not a
+    stale device (docs/safety.md)."""
+    return bool(getattr(source, "can_stall", False))
 
 
 def default_centred_axes(info: DeviceInfo) -> set[int]:
@@ -192,6 +203,8 @@ class _Tracked:
     centred: set[int] = field(default_factory=set)
     last_report_ns: int = 0
     stale: bool = False
+    # The silence start last checked and found centred: its deadline is spent until a report.
+    checked_since: int = -1
 
 
 class InputLoop:
@@ -248,7 +261,7 @@ class InputLoop:
             source,
             source.device_id,
             abs_values={c: a.value for c, a in source.info.axes.items()},
-            centred=default_centred_axes(source.info),
+            centred=default_centred_axes(source.info) if can_stall(source) else set(),
             last_report_ns=now,
         )
         self._tracked[source.device_id] = tracked
@@ -264,10 +277,12 @@ class InputLoop:
             self._close_source(tracked)
 
     def set_centred_axes(self, device_id: str, codes: Iterable[int]) -> None:
-        """Which axes of a device rest in the middle (stale check), e.g. from profile roles."""
+        """Which axes of a device rest in the middle (stale check), e.g. from profile roles.
+        Ignored for a source that cannot stall (`can_stall`): it is never stale."""
         tracked = self._tracked.get(device_id)
-        if tracked is not None:
+        if tracked is not None and can_stall(tracked.source):
             tracked.centred = set(codes)
+            tracked.checked_since = -1
 
     def device_ids(self) -> list[str]:
         return list(self._tracked)
@@ -524,22 +539,32 @@ class InputLoop:
         due = tracked.source.next_due_ns()
         return max(tracked.last_report_ns, due or 0)
 
+    def _watched(self, tracked: _Tracked) -> int | None:
+        """The silence start whose deadline is still to be checked, or None: not watched (no
+        centred axes, a source that cannot stall, the check switched off) or already stale, or
+        this silence was checked once and found centred (only a report can change that)."""
+        if self._stale_after_ns <= 0 or tracked.stale or not tracked.centred:
+            return None
+        since = self._silent_since(tracked)
+        return None if since == tracked.checked_since else since
+
     def _next_stale_deadline(self) -> int | None:
         best = None
         for tracked in self._tracked.values():
-            if tracked.stale or not tracked.centred:
+            since = self._watched(tracked)
+            if since is None:
                 continue
-            due = self._silent_since(tracked) + self._stale_after_ns
+            due = since + self._stale_after_ns
             if best is None or due < best:
                 best = due
         return best
 
     def _check_stale(self, now: int) -> None:
         for tracked in list(self._tracked.values()):
-            if tracked.stale or not tracked.centred:
+            since = self._watched(tracked)
+            if since is None or now - since <= self._stale_after_ns:
                 continue
-            if now - self._silent_since(tracked) <= self._stale_after_ns:
-                continue
+            tracked.checked_since = since
             if self._off_centre(tracked):
                 tracked.stale = True
                 silent_ms = (now - tracked.last_report_ns) // 1_000_000
@@ -555,6 +580,7 @@ class InputLoop:
 
     def _report_alive(self, tracked: _Tracked, t_ns: int) -> None:
         tracked.last_report_ns = t_ns
+        tracked.checked_since = -1
         if tracked.stale:
             tracked.stale = False
             self._emit(DeviceEvent("fresh", tracked.device_id, tracked.source.info, t_ns))

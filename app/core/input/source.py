@@ -29,7 +29,10 @@ class SourceEnded(OSError):
 
 @runtime_checkable
 class Source(Protocol):
-    """What the input loop reads (docs/architecture.md "Input")."""
+    """What the input loop reads (docs/architecture.md "Input").
+
+    Optional attribute `can_stall` (default False): True for a source that can fall silent
+    without telling us (a stream), the only kind the loop calls stale (`loop.can_stall`)."""
 
     device_id: str
     info: DeviceInfo

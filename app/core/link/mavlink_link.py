@@ -264,7 +264,8 @@ class MavlinkLink:
     def add_listener(self, callback: Listener) -> None:
         """callback(kind, detail) on a link thread: "link_up" (VehicleState), "link_lost"
         (seconds since the last heartbeat), "statustext" (StatusText), "command_result"
-        ((name, CommandResult)). Keep it short; it runs on the receive / timer thread."""
+        ((name, CommandResult)), "heartbeat" (VehicleState, every heartbeat of the vehicle).
+        Keep it short; it runs on the receive / timer thread."""
         self._listeners = [*self._listeners, callback]
 
     def remove_listener(self, callback: Listener) -> None:
@@ -585,6 +586,7 @@ class MavlinkLink:
                 self._ask_initial_mode(state)
         if not state.armed:
             self._commands.on_disarmed(now)
+        self._emit("heartbeat", state)  # the authority's thread wakes for every vehicle fact
 
     def _on_statustext(self, msg: Any, now: int) -> None:
         entry = self._chunks.add(msg, now)

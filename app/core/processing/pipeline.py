@@ -510,6 +510,12 @@ class Pipeline:
                     device.key(event.code, event.value == 1, actions)
         return self._frame(t, tuple(actions))
 
+    @property
+    def settling(self) -> bool:
+        """A spike-held jump or a filter still moving towards a held input: `tick()` has work
+        every few ms. False once everything rests (then ticks can stop)."""
+        return bool(self._holding or self._settling)
+
     def tick(self, now_ns: int) -> ControlFrame | None:
         """Timers for a still control (evdev sends nothing then): accept spike-held jumps whose
         confirm window has passed, and let filters that have not reached a held input converge

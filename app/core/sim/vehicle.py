@@ -644,11 +644,11 @@ class SimVehicle:
         return int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
 
     def _telemetry(self, now: float) -> None:
-        state = self.state()
-        if state.armed != self._armed_sent:
+        armed = self.model.armed
+        if armed != self._armed_sent:
             # A change of armed state goes out in a heartbeat at once, not at the next 1 Hz
             # one, so the cockpit's ARMED label follows an arm or disarm within a tick.
-            self._armed_sent = state.armed
+            self._armed_sent = armed
             self._next_due["HEARTBEAT"] = 0.0
         due = []
         for name, interval in self._intervals.items():
@@ -658,7 +658,8 @@ class SimVehicle:
                 due.append(name)
                 self._next_due[name] = now + interval
         if not due:
-            return
+            return  # most rounds of the 250 Hz physics loop: no snapshot to build
+        state = self.state()
         boot_ms = self._boot_ms()
         mav = self._conn.mav
         for name in due:
