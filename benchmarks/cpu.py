@@ -186,7 +186,9 @@ def main() -> int:
     for name, r in results.items():
         print(f"{name:<16} {r['cpu_pct']:>16.2f} {r['target_pct']:>8.1f}  {r['met']}")
     out = h.write_json(
-        {"machine": h.machine_info(), "quick": args.quick, "results": results}, args.json, "cpu"
+        {"benchmark": "cpu", "machine": h.machine_info(), "quick": args.quick, "results": results},
+        args.json,
+        "cpu",
     )
     print(f"json: {out}")
     return 0

@@ -215,3 +215,14 @@ def test_filter_measurements_recover_a_known_ema_lag():
     assert abs(sine["lag_ms"]) < 0.3 and sine["gain"] == pytest.approx(1.0, abs=0.01)
     ema = filters_bench.sine_metrics(spec, 1000, 3.0, seed=2)
     assert ema["lag_ms"] == pytest.approx(3.0, abs=0.6)  # (1 − 0.25) / 0.25 = 3 samples
+
+
+def test_cpu_quick_measures_every_scenario_of_the_bridge(tmp_path):
+    data = run_quick("cpu", tmp_path, timeout=180.0)
+    assert data["benchmark"] == "cpu"
+    results = data["results"]
+    assert set(results) == {"rest", "demo", "demo_core_only", "held_file", "held_stream"}
+    for name, row in results.items():
+        assert row["alive_through_window"], f"{name}: the bridge ended inside its window"
+        assert 0 < row["cpu_pct"] < 200 and row["window_s"] > 1.0, (name, row)
+        assert row["met"] == (row["cpu_pct"] <= row["target_pct"])

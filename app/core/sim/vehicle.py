@@ -83,6 +83,7 @@ _DEFAULT_INTERVALS_S = {
     "SYSTEM_TIME": 1.0,
     "RC_CHANNELS": 0.2,
 }
+_REST_STEP_S = 0.02  # physics step while disarmed on the ground (the telemetry's fastest rate)
 _MSG_IDS = {getattr(mav2, f"MAVLINK_MSG_ID_{name}"): name for name in _DEFAULT_INTERVALS_S}
 # REQUEST_DATA_STREAM groups, as ArduPilot sorts its messages into them.
 _STREAM_GROUPS = {
@@ -244,9 +245,12 @@ class SimVehicle:
             now = time.monotonic()
             steps = 0
             with self._lock:
+                # Disarmed on the ground nothing moves: wake at 50 Hz (the model still sub-steps
+                # at 4 ms, so its timers run as before), not at the physics rate.
+                dt = self._dt if self.model.armed or not self.model.landed else _REST_STEP_S
                 while now >= next_step and steps < 10:
-                    self.model.step(self._dt)
-                    next_step += self._dt
+                    self.model.step(dt)
+                    next_step += dt
                     steps += 1
                 messages = self.model.pop_messages()
             if now - next_step > 0.1:  # stalled (suspended process): do not try to catch up
