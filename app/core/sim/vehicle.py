@@ -83,6 +83,7 @@ _DEFAULT_INTERVALS_S = {
     "SYSTEM_TIME": 1.0,
     "RC_CHANNELS": 0.2,
 }
+_REST_STEP_S = 0.02  # physics step while disarmed on the ground (the telemetry's fastest rate)
 _MSG_IDS = {getattr(mav2, f"MAVLINK_MSG_ID_{name}"): name for name in _DEFAULT_INTERVALS_S}
 # REQUEST_DATA_STREAM groups, as ArduPilot sorts its messages into them.
 _STREAM_GROUPS = {
@@ -244,9 +245,12 @@ class SimVehicle:
             now = time.monotonic()
             steps = 0
             with self._lock:
+                # Disarmed on the ground nothing moves: wake at 50 Hz (the model still sub-steps
+                # at 4 ms, so its timers run as before), not at the physics rate.
+                dt = self._dt if self.model.armed or not self.model.landed else _REST_STEP_S
                 while now >= next_step and steps < 10:
-                    self.model.step(self._dt)
-                    next_step += self._dt
+                    self.model.step(dt)
+                    next_step += dt
                     steps += 1
                 messages = self.model.pop_messages()
             if now - next_step > 0.1:  # stalled (suspended process): do not try to catch up
@@ -644,11 +648,11 @@ class SimVehicle:
         return int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
 
     def _telemetry(self, now: float) -> None:
-        state = self.state()
-        if state.armed != self._armed_sent:
+        armed = self.model.armed
+        if armed != self._armed_sent:
             # A change of armed state goes out in a heartbeat at once, not at the next 1 Hz
             # one, so the cockpit's ARMED label follows an arm or disarm within a tick.
-            self._armed_sent = state.armed
+            self._armed_sent = armed
             self._next_due["HEARTBEAT"] = 0.0
         due = []
         for name, interval in self._intervals.items():
@@ -658,7 +662,8 @@ class SimVehicle:
                 due.append(name)
                 self._next_due[name] = now + interval
         if not due:
-            return
+            return  # most rounds of the 250 Hz physics loop: no snapshot to build
+        state = self.state()
         boot_ms = self._boot_ms()
         mav = self._conn.mav
         for name in due:
