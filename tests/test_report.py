@@ -201,3 +201,19 @@ def test_histogram_labels_never_overlap(tmp_path: Path) -> None:
         assert {"p50", "p95", "p99"} <= {d[1].split()[0] for d in hist}, hist
         assert overlaps(hist) == [], overlaps(hist)
         assert overlaps(drawn) == [], overlaps(drawn)  # nor across sections
+
+
+def test_a_log_without_vehicle_columns_still_reads_counts_and_draws(tmp_path: Path) -> None:
+    """A log written by another tool (or trimmed) with no veh_* columns: counted and drawn."""
+    path = tmp_path / "old.csv"
+    rows = ["t_s,seq,row,roll_norm,roll_final,safety,event,detail"]
+    rows += [f"{i * 0.02:.6f},{i + 1},frame,0.1,0.1,ENGAGED,," for i in range(200)]
+    rows.append("2.000000,,event,,,,link_lost,no vehicle heartbeat for 3.0 s")
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    data, result = analyze_file(path)
+    assert result.story.link_losses == 1 and result.story.link_losses_armed == 0
+    drawn: list = []
+    render_report(data, result, tmp_path / "old.png", width=900, drawn=drawn)
+    texts = [d[1] for d in drawn if d[0] == "vehicle"]
+    assert "no vehicle telemetry in this log" in texts
+    assert any(t.startswith("link lost") for t in texts)
