@@ -185,3 +185,23 @@ def test_not_a_bridge_command_gets_its_signals_back():
         [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
+
+
+def test_a_burst_is_one_signal_and_the_last_word_is_the_last_signal():
+    """USR1 ×100 is one e-stop; USR1, USR2, USR1 stays three, so an e-stop sent after a reset
+    is never folded into the earlier one (the old pipe kept each kind once: e-stop, reset)."""
+    from app.signal_pipe import SignalPipe
+
+    pipe = SignalPipe()
+    try:
+        for _ in range(100):
+            os.kill(os.getpid(), signal.SIGUSR1)
+        assert pipe.wait(2.0) == [signal.SIGUSR1]
+        for sig in (signal.SIGUSR1, signal.SIGUSR2, signal.SIGUSR1):
+            os.kill(os.getpid(), sig)
+        got: list[int] = []
+        assert wait_until(lambda: got.extend(pipe.wait(0.1)) or len(got) >= 3, 5.0), got
+        assert got == [signal.SIGUSR1, signal.SIGUSR2, signal.SIGUSR1]
+    finally:
+        pipe.release()
+    assert signal.getsignal(signal.SIGUSR1) is signal.SIG_DFL
