@@ -1,8 +1,10 @@
 """The cockpit's main window: every instrument, the safety controls and the E-STOP, fed from the
 control core's latest snapshot on a 60 Hz timer.
 
-The window owns one `CockpitCore` at a time (rebuilt when the connection or the sources change)
-and runs its input loop in `app.threads.InputThread`. It never sits on the control path: it only
+The window owns one `CockpitCore` at a time through `app.core_lifecycle.CoreLifecycle` (built,
+rebuilt when the connection or the sources change, its input loop in `app.threads.InputThread`);
+`app.window_layout.WindowLayout` places the instruments (wide / compact) and
+`app.window_alarm.WindowAlarm` wires the alarm. It never sits on the control path: it only
 reads `core.snapshot()` and calls operator commands, so a busy GUI cannot delay a datagram. No
 Python loops over samples in the refresh — numpy arrays and `setData` only, `setText` only when
 the text changed.
@@ -18,22 +20,15 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QObject, QSize, Qt, QTimer, Signal
+from PySide6.QtCore import QObject, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QCloseEvent, QIcon
 from PySide6.QtWidgets import (
-    QFrame,
-    QGroupBox,
     QHBoxLayout,
     QLabel,
     QMainWindow,
-    QPushButton,
-    QScrollArea,
-    QSplitter,
-    QStackedWidget,
     QTabWidget,
     QVBoxLayout,
     QWidget,
@@ -41,6 +36,12 @@ from PySide6.QtWidgets import (
 
 from app.core import xdg
 from app.core.types import ROLES
+from app.core_lifecycle import (
+    DEMO_MODE_TEXT,
+    CoreLifecycle,
+    StartOptions,
+    default_core_factory,
+)
 from app.settings import GuiSettings, save_settings
 from app.widgets.connections_panel import ConnectionsPanel
 from app.widgets.control_bar import ControlBar
@@ -61,6 +62,11 @@ from app.widgets.state_banner import (
 )
 from app.widgets.stick_view import StickView
 from app.widgets.vehicle_panel import VehiclePanel
+from app.window_alarm import WindowAlarm
+from app.window_layout import NO_MOTION_TEXT, WindowLayout, group, scrolled
+
+# Names other modules and tests import from here.
+__all__ = ["DEMO_MODE_TEXT", "NO_MOTION_TEXT", "MainWindow", "StartOptions"]
 
 log = logging.getLogger(__name__)
 
@@ -78,68 +84,13 @@ BAR_LABELS = {
 }
 TOE_BRAKES = ("toe_brake_left", "toe_brake_right")
 STATUS_MESSAGE_MS = 8000
-NO_MOTION_TEXT = "No motion platform configured — set one in Connections."
 MINIMUM_SIZE = (1024, 600)  # a 7" cockpit panel
 ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
 NO_CORE_STATE = "NO CONTROL CORE"
 # A core just started has no input loop for a moment: not "dead" within this grace.
 CORE_START_GRACE_S = 2.0
 ESTOP_SENT_TEXT = "E-STOP sent: waiting for the vehicle to confirm disarm"
-# With the demo pilot and no mode chosen, as the bridge does: its circuit needs the sticks'
-# throttle (PX4's default Position mode holds altitude instead, so it climbed only 3-4 m).
-DEMO_MODE_TEXT = (
-    "demo pilot: asking the vehicle for its manual-throttle mode (PX4 STABILIZED / ArduPilot "
-    "STABILIZE); choose another under Connections → Mode at connect"
-)
 BLANK = "—"
-
-
-@dataclass(frozen=True, slots=True)
-class StartOptions:
-    """How the window starts its core (from the command line)."""
-
-    sources: tuple[str, ...] = ("evdev",)
-    fly: bool = False  # engage and arm automatically once neutral (`--demo` implies it)
-    log_dir: Path | None = None
-    mavlink: str | None = None  # overrides the remembered connection for this run only
-    motion_out: str | None = None  # overrides the remembered motion output for this run only
-    motion_config: str | None = None  # overrides the remembered motion config for this run only
-    # No device found and the built-in vehicle in use: fly the demo pilot instead (bare start).
-    demo_fallback: bool = False
-
-
-class _VerticalScroll(QScrollArea):
-    """A tab page that scrolls up and down only: a tall panel scrolls on a 600-pixel screen
-    instead of squeezing its fields on top of each other, while its width still counts in the
-    layout (no sideways scrolling of a panel that is merely wide)."""
-
-    respect_width = True  # wide layout: the column grows to the page; compact: it scrolls
-
-    def set_respect_width(self, respect: bool) -> None:
-        self.respect_width = respect
-        policy = (
-            Qt.ScrollBarPolicy.ScrollBarAlwaysOff
-            if respect
-            else Qt.ScrollBarPolicy.ScrollBarAsNeeded
-        )
-        self.setHorizontalScrollBarPolicy(policy)
-        self.updateGeometry()
-
-    def minimumSizeHint(self) -> QSize:
-        page = self.widget()
-        if not self.respect_width or page is None:
-            return QSize(120, 120)
-        bar = self.verticalScrollBar().sizeHint().width()
-        return QSize(page.minimumSizeHint().width() + bar + 2 * self.frameWidth(), 120)
-
-
-def _scrolled(page: QWidget) -> QScrollArea:
-    area = _VerticalScroll()
-    area.setWidget(page)
-    area.setWidgetResizable(True)
-    area.setFrameShape(QFrame.Shape.NoFrame)
-    area.set_respect_width(True)
-    return area
 
 
 class CoreEvents(QObject):
@@ -160,22 +111,6 @@ def _command_text(payload: object) -> str:
     return str(getattr(payload, "text", payload))
 
 
-def _connection_error(url: str) -> str:
-    """What is wrong with a MAVLink URL, in words ("" = fine or empty: the built-in vehicle)."""
-    if not url or not url.strip():
-        return ""
-    from app.core.link import validate_connection
-
-    # Pure: it opens nothing, and returns the problem in words (None = it can be tried).
-    return validate_connection(url.strip()) or ""
-
-
-def _default_core_factory(config: Any) -> Any:
-    from app.core.engine import CockpitCore
-
-    return CockpitCore(config)
-
-
 class MainWindow(QMainWindow):
     """`core_factory(CoreConfig) -> CockpitCore`; tests may pass their own."""
 
@@ -186,28 +121,20 @@ class MainWindow(QMainWindow):
         settings: GuiSettings,
         options: StartOptions | None = None,
         *,
-        core_factory: Callable[[Any], Any] = _default_core_factory,
+        core_factory: Callable[[Any], Any] = default_core_factory,
         settings_file: Path | None = None,
         alarm_player: Any | None = None,
     ) -> None:
         super().__init__()
         self.settings = settings
         self.options = options or StartOptions(sources=tuple(settings.sources))
-        self._core_factory = core_factory
         self._settings_file = settings_file
-        self.core: Any | None = None
-        self.input_thread: Any | None = None
-        self._sources: tuple[str, ...] = self.options.sources
-        self._fly = self.options.fly
-        self._startup_error = ""
-        self._motion_note = NO_MOTION_TEXT
         self._present_roles: frozenset[str] = frozenset()
         self._devices_key: tuple = ()
         self._last_log_error = ""
         self._engage_note = ""
         self._engage_note_until = 0.0
         self._last_state = ""
-        self._core_started_at = 0.0
         self._estop_pending_note = False
         self._control_key: tuple = ()
         self._blanked = False
@@ -219,12 +146,17 @@ class MainWindow(QMainWindow):
         icon = xdg.resources_dir() / "motion-cockpit.svg"
         if icon.is_file():
             self.setWindowIcon(QIcon(str(icon)))
-        self._build()
         self._events = CoreEvents(self)
         self._events.event.connect(self._on_core_event)
+        # The controllers: the core's start / stop / reconnect, the layout, the alarm.
+        self.lifecycle = CoreLifecycle(self, core_factory, self._events)
+        self.layout_control = WindowLayout(self)
+        self._build()
 
         self._build_shortcuts()
-        self._build_alarm(alarm_player)
+        self.alarm_wiring = WindowAlarm(self, alarm_player)
+        self.alarm = self.alarm_wiring.controller  # tests and the refresh read them
+        self.alarm_status = self.alarm_wiring.status
 
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)
@@ -290,26 +222,32 @@ class MainWindow(QMainWindow):
         self.tuning.config_changed.connect(self._tuning_changed)
         self.tuning.profile_saved.connect(self._tuning_save)
         self.tabs = QTabWidget()
-        self._tab_chosen = False  # --tab or a click: the compact layout keeps that tab
-        self.tabs.tabBarClicked.connect(lambda _index: setattr(self, "_tab_chosen", True))
+        # --tab or a click: the compact layout keeps that tab
+        self.tabs.tabBarClicked.connect(
+            lambda _index: setattr(self.layout_control, "tab_chosen", True)
+        )
         self.tabs.setObjectName("mainTabs")
         self.tabs.setUsesScrollButtons(False)  # a tab that does not fit is a layout bug
-        self.tabs.addTab(_scrolled(self.tuning), "Tuning")
-        self.tabs.addTab(_scrolled(self.connections), "Connections")
-        self.tabs.addTab(_scrolled(self.log_panel), "Session log")
+        self.tabs.addTab(scrolled(self.tuning), "Tuning")
+        self.tabs.addTab(scrolled(self.connections), "Connections")
+        self.tabs.addTab(scrolled(self.log_panel), "Session log")
         self.motion_panel = self._make_motion_panel()
         if self.motion_panel is not None:
-            self.tabs.addTab(_scrolled(self._motion_tab(self.motion_panel)), "Motion")
+            self.tabs.addTab(scrolled(self.layout_control.motion_tab(self.motion_panel)), "Motion")
 
-        self.devices_group = self._group("Devices", self.devices)
-        self.controls_group = self._group("Controls", controls)
-        self.plot_group = self._group("Input vs output", self.plot)
-        self.vehicle_group = self._group("Vehicle", self.vehicle)
-        self.link_group = self._group("Link", self.link)
+        self.devices_group = group("Devices", self.devices)
+        self.controls_group = group("Controls", controls)
+        self.plot_group = group("Input vs output", self.plot)
+        self.vehicle_group = group("Vehicle", self.vehicle)
+        self.link_group = group("Link", self.link)
         self.side_tabs = QTabWidget()  # the compact layout's left column
         self.side_tabs.setObjectName("sideTabs")
         self.side_tabs.setUsesScrollButtons(False)
-        self.body = ResponsiveBody(self._wide_page(), self._compact_page(), self._arrange)
+        self.body = ResponsiveBody(
+            self.layout_control.wide_page(),
+            self.layout_control.compact_page(),
+            self.layout_control.arrange,
+        )
         root = QWidget()
         outer = QVBoxLayout(root)
         outer.setContentsMargins(8, 4, 8, 4)
@@ -335,7 +273,7 @@ class MainWindow(QMainWindow):
 
         self.estop_action = application_shortcut(self, "E-STOP", ESTOP_SHORTCUT, self.estop)
         self.ack_action = application_shortcut(
-            self, "Acknowledge alarm", ACK_SHORTCUT, self.acknowledge_alarm
+            self, "Acknowledge alarm", ACK_SHORTCUT, lambda: self.acknowledge_alarm()
         )
         self._every_window = ActionOnEveryWindow([self.estop_action, self.ack_action], self)
         self.addAction(self.estop_action)
@@ -357,7 +295,7 @@ class MainWindow(QMainWindow):
         self.mute_action = QAction("Mute alarm sound", self)
         self.mute_action.setCheckable(True)
         self.mute_action.setChecked(self.settings.alarm_muted)
-        self.mute_action.toggled.connect(self.set_alarm_muted)
+        self.mute_action.toggled.connect(lambda muted: self.set_alarm_muted(muted))
         self.shortcuts_action = window_shortcut(
             self, "Keyboard shortcuts…", HELP_SHORTCUT, self.show_shortcuts
         )
@@ -383,158 +321,6 @@ class MainWindow(QMainWindow):
         dialog.show()
         self.shortcuts_dialog = dialog
 
-    def _build_alarm(self, player: Any | None) -> None:
-        """The alarm follows the core's state (app.alarm.alarm_for); the tone repeats until
-        acknowledged (banner click or ACK_SHORTCUT); mutable from the Alarm menu."""
-        from app.alarm import AlarmController, SystemPlayer
-
-        self.alarm = AlarmController(
-            player if player is not None else SystemPlayer(),
-            muted=self.settings.alarm_muted,
-            parent=self,
-        )
-        self.alarm.changed.connect(self.banner.set_alarm)
-        self.alarm.notice.connect(self._alarm_notice)
-        self.banner.acknowledge_requested.connect(self.acknowledge_alarm)
-        # Stays in the status bar's corner (a transition message would overwrite a plain one).
-        self.alarm_status = QLabel()
-        self.alarm_status.setObjectName("alarmStatus")
-        self.statusBar().addPermanentWidget(self.alarm_status)
-        self._no_alarm_sound = ""
-        self._show_alarm_status()
-
-    def _alarm_notice(self, text: str) -> None:
-        self._no_alarm_sound = text
-        # The corner keeps it; the message line only when free, so it never hides what the
-        # safety authority says (the e-stop's "vehicle disarmed (seen in its heartbeat)").
-        if not self.statusBar().currentMessage():
-            self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
-        self._show_alarm_status()
-
-    def _show_alarm_status(self) -> None:
-        if self.settings.alarm_muted:
-            text, tip = "alarm sound muted", "Alarm → Mute alarm sound turns it back on"
-        elif self._no_alarm_sound:
-            text, tip = "no alarm sound", self._no_alarm_sound
-        else:
-            text, tip = "", ""
-        self.alarm_status.setText(text)
-        self.alarm_status.setToolTip(tip)
-        self.alarm_status.setVisible(bool(text))
-
-    def acknowledge_alarm(self) -> None:
-        self.alarm.acknowledge()
-
-    def set_alarm_muted(self, muted: bool) -> None:
-        self.settings.alarm_muted = muted
-        self.alarm.set_muted(muted)
-        self._show_alarm_status()
-        self._save_settings()
-
-    def _refresh_alarm(self, snap: Any) -> None:
-        from app.alarm import alarm_for
-
-        self.alarm.update(alarm_for(snap))
-
-    # ------------------------------------------------------------------ layout: wide / compact
-    def _wide_page(self) -> QWidget:
-        """Three columns: devices + controls | plot + tabs | vehicle + link."""
-        self._columns: list[QVBoxLayout] = []
-        self._wide_split = QSplitter(Qt.Orientation.Horizontal)
-        for stretch in (4, 4, 3):
-            holder = QWidget()
-            column = QVBoxLayout(holder)
-            column.setContentsMargins(0, 0, 0, 0)
-            self._columns.append(column)
-            self._wide_split.addWidget(holder)
-            self._wide_split.setStretchFactor(self._wide_split.count() - 1, stretch)
-        self._wide_split.setSizes([400, 400, 300])  # initial split in the 4 : 4 : 3 proportion
-        return self._wide_split
-
-    def _compact_page(self) -> QWidget:
-        """Two columns of tabs: Controls / Devices / Link | Vehicle / Plot / Tuning / …"""
-        self._compact_split = QSplitter(Qt.Orientation.Horizontal)
-        self._compact_split.addWidget(self.side_tabs)
-        self._compact_split.setStretchFactor(0, 3)
-        return self._compact_split
-
-    def _arrange(self, compact: bool) -> None:
-        """Move the instrument groups into the compact tabs or the wide columns (called by
-        ResponsiveBody when the window crosses the wide layout's minimum size)."""
-        groups = (
-            self.devices_group,
-            self.controls_group,
-            self.plot_group,
-            self.vehicle_group,
-            self.link_group,
-        )
-        current = self.tabs.currentWidget()
-        for group in groups:
-            for tabs in (self.side_tabs, self.tabs):
-                index = tabs.indexOf(group)
-                if index >= 0:
-                    tabs.removeTab(index)
-            for column in self._columns:
-                column.removeWidget(group)
-            group.setProperty("tabbed", compact)
-            group.setTitle("" if compact else group.property("title_text"))
-            group.style().unpolish(group)
-            group.style().polish(group)
-        self._columns[1].removeWidget(self.tabs)
-        self.vehicle.set_compact(compact)
-        for page in self.tabs.findChildren(_VerticalScroll):
-            page.set_respect_width(not compact)
-        if compact:
-            self.side_tabs.addTab(self.controls_group, "Controls")
-            self.side_tabs.addTab(self.devices_group, "Devices")
-            self.side_tabs.addTab(self.link_group, "Link")
-            self.tabs.insertTab(0, self.vehicle_group, "Vehicle")
-            self.tabs.insertTab(1, self.plot_group, "Plot")
-            self._compact_split.addWidget(self.tabs)
-            self._compact_split.setStretchFactor(1, 7)
-            # The bars need less room than the tabs' panels (the motion panel is wide).
-            self._compact_split.setSizes([370, 630])
-            if not self._tab_chosen:
-                current = self.vehicle_group  # the horizon first, not the tuning form
-        else:
-            left, centre, right = self._columns
-            # A third for the device list (a stick, a throttle and pedals show at 1440x900),
-            # the tabs get the larger share so the tuning form rarely scrolls.
-            left.addWidget(self.devices_group, 1)
-            left.addWidget(self.controls_group, 2)
-            centre.addWidget(self.plot_group, 2)
-            centre.addWidget(self.tabs, 3)
-            right.addWidget(self.vehicle_group, 4)
-            right.addWidget(self.link_group, 1)
-            for group in groups:
-                group.show()
-        if current is not None and self.tabs.indexOf(current) >= 0:
-            self.tabs.setCurrentWidget(current)
-
-    def is_compact(self) -> bool:
-        """True when the window shows the compact (tabbed) arrangement."""
-        return self.body.is_compact()
-
-    def _show_tab(self, widget: QWidget) -> None:
-        """Show the tab whose page is `widget` or holds it (pages sit in scroll areas)."""
-        for index in range(self.tabs.count()):
-            page = self.tabs.widget(index)
-            if page is widget or page.isAncestorOf(widget):
-                self.tabs.setCurrentIndex(index)
-                return
-
-    def _group(self, title: str, content: QWidget | QVBoxLayout) -> QGroupBox:
-        box = QGroupBox(title)
-        box.setProperty("title_text", title)  # the compact layout hides it (the tab says it)
-        if isinstance(content, QWidget):
-            layout = QVBoxLayout(box)
-            layout.setContentsMargins(6, 6, 6, 6)
-            layout.addWidget(content)
-        else:
-            content.setContentsMargins(6, 6, 6, 6)
-            box.setLayout(content)
-        return box
-
     def _make_motion_panel(self) -> QWidget | None:
         # Written by the motion helper; the cockpit flies without it.
         try:
@@ -548,191 +334,65 @@ class MainWindow(QMainWindow):
         panel.preset_changed.connect(self.set_motion_preset)
         return panel
 
-    def _motion_tab(self, panel: QWidget) -> QStackedWidget:
-        """Page 0 says why there is no live motion data (none configured, or it failed to
-        start); page 1 is the live panel. Never stale zeros."""
-        self.motion_message = QLabel(NO_MOTION_TEXT)
-        self.motion_message.setObjectName("motionMessage")
-        self.motion_message.setWordWrap(True)
-        self.motion_message.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        go = QPushButton("Open Connections")
-        go.clicked.connect(lambda: self._show_tab(self.connections))
-        message_page = QWidget()
-        column = QVBoxLayout(message_page)
-        column.addStretch(1)
-        column.addWidget(self.motion_message)
-        column.addWidget(go, 0, Qt.AlignmentFlag.AlignHCenter)
-        column.addStretch(1)
-        self.motion_stack = QStackedWidget()
-        self.motion_stack.addWidget(message_page)
-        self.motion_stack.addWidget(panel)
-        return self.motion_stack
-
     def motion_live(self) -> bool:
         """True when the Motion tab shows the live panel (a motion output is running)."""
         return self.motion_panel is not None and self.motion_stack.currentIndex() == 1
 
-    def select_tab(self, name: str) -> bool:
-        """Show the tab whose title is `name` (case-insensitive); False when there is none."""
-        for index in range(self.tabs.count()):
-            if self.tabs.tabText(index).lower() == name.strip().lower():
-                self.tabs.setCurrentIndex(index)
-                self._tab_chosen = True
-                return True
-        return False
+    # ------------------------------------------------------------------ delegated controllers
+    @property
+    def core(self) -> Any | None:
+        """The running CockpitCore (None when there is none); CoreLifecycle owns it."""
+        return self.lifecycle.core
 
-    def tab_names(self) -> list[str]:
-        return [self.tabs.tabText(i) for i in range(self.tabs.count())]
+    @property
+    def input_thread(self) -> Any | None:
+        return self.lifecycle.input_thread
 
-    # ------------------------------------------------------------------ core lifecycle
+    @property
+    def _core_started_at(self) -> float:
+        return self.lifecycle.started_at
+
+    @_core_started_at.setter
+    def _core_started_at(self, value: float) -> None:
+        self.lifecycle.started_at = value
+
     def start_core(self) -> bool:
-        """(Re)build the core from the settings and sources; False (and a message in the window,
-        no modal dialog) when it could not start. A part that fails is left out and said so in
-        the window, the rest flies: a bad motion output → no motion platform; devices that
-        cannot be opened → no sources (the vehicle link and the demo button still work)."""
-        from app.core.engine import CoreConfig
-
-        self.stop_core()
-        s = self.settings
-        o = self.options
-        mavlink = o.mavlink if o.mavlink is not None else s.mavlink
-        motion_out = (o.motion_out if o.motion_out is not None else s.motion_out).strip()
-        motion_text = o.motion_config if o.motion_config is not None else s.motion_config
-        motion_config = replace(s, motion_config=motion_text).motion_config_path()
-        mode = s.mode.strip() or None
-        demo_mode = mode is None and "demo" in self._sources
-        if demo_mode:
-            from app.core.link import MANUAL_THROTTLE
-
-            mode = MANUAL_THROTTLE
-        config = CoreConfig(
-            sources=list(self._sources),
-            mavlink=mavlink or None,
-            protocol=s.protocol,
-            send_mode=s.send_mode,
-            rate_cap_hz=s.rate_cap_hz,  # None: the link's automatic cap (radio budget)
-            keepalive_hz=s.keepalive_hz,
-            fixed_hz=s.fixed_hz,
-            signing_key_file=s.signing_key_path() if mavlink else None,
-            mode=mode,
-            log_dir=self.options.log_dir,
-            motion_out=motion_out or None,
-            motion_config=motion_config,
-            auto_engage=self._fly,
-            auto_arm=self._fly,
-        )
-        # --fly / the demo button: one-shot, for this core only (the authority arms once, on
-        # its first engage). A later reconnect or rescan does not fly by itself again.
-        self._fly = False
-        core, ran, failures = self._start_first_that_works(config)
-        errors = list(dict.fromkeys(str(exc) for _cfg, exc in failures))
-        self._startup_error = " ".join(errors)
-        # The motion output's own error: one that only attempts with the motion output raised.
-        without_motion = {str(exc) for cfg, exc in failures if cfg.motion_out is None}
-        motion_errors = [
-            str(exc)
-            for cfg, exc in failures
-            if cfg.motion_out is not None and str(exc) not in without_motion
-        ]
-        self._motion_note = NO_MOTION_TEXT
-        if core is None:
-            if motion_out:
-                self._motion_note = "Motion output not running: the cockpit could not start."
-            self._show_startup_error(f"Cannot start: {self._startup_error}")
-            self.timer.start()  # the refresh shows NO CONTROL CORE, never a stale state
-            self.refresh()
-            return False
-        dropped = []
-        if motion_out and ran.motion_out is None:
-            dropped.append("without the motion platform")
-            reason = motion_errors[0] if motion_errors else self._startup_error
-            self._motion_note = (
-                f"Motion output not running — {reason}\n"
-                "Fix it in Connections; the cockpit flies without it."
-            )
-        if self._sources and not ran.sources:
-            dropped.append("without input devices")
-        if dropped:
-            self._startup_error += f" Flying {' and '.join(dropped)}."
-        self.core = core
-        self._core_started_at = time.monotonic()
-        self._show_startup_error(self._startup_error)
-        self._show_profile_problems(core.profiles.problems)
-        self._show_motion_page(core.snapshot().motion is not None)
-        from app.threads import InputThread
-
-        self.input_thread = InputThread(body=core.run_input, wake=core.wake)
-        self.input_thread.failed.connect(self._input_failed)
-        self.input_thread.start()
-        self.tuning.set_core(core)
-        self.timer.start()
-        connected = f"connected to {core.link_url or 'the built-in vehicle'}"
-        if demo_mode:
-            connected += f"; {DEMO_MODE_TEXT}"
-        self.statusBar().showMessage(connected, STATUS_MESSAGE_MS)
-        self.core_started.emit()
-        if not core.snapshot().devices:
-            self._no_devices(core, config)
-        return True
-
-    def _start_first_that_works(self, config: Any) -> tuple[Any | None, Any, list[tuple]]:
-        """Start `config`; on a CoreError try it without the motion output, then without the
-        sources, then without both. Returns (core or None, the config that ran, and each failed
-        attempt as (config, CoreError))."""
-        from app.core.engine import CoreError
-
-        attempts = [config]
-        if config.motion_out:
-            attempts.append(replace(config, motion_out=None))
-        if config.sources:
-            attempts.append(replace(config, sources=[]))
-            if config.motion_out:
-                attempts.append(replace(config, sources=[], motion_out=None))
-        failures: list[tuple] = []
-        for attempt in attempts:
-            core = self._core_factory(attempt)
-            # Listen before start: the first events (link up, the mode asked for and its
-            # answer) come within milliseconds of it and must not be lost.
-            core.add_listener(self._events)
-            try:
-                core.start()
-            except CoreError as exc:
-                core.stop()  # a half-started core (link, built-in vehicle) must not linger
-                failures.append((attempt, exc))
-                continue
-            return core, attempt, failures
-        return None, config, failures
-
-    def _no_devices(self, core, config) -> None:
-        """Say why no device is listed; on a bare start with the built-in vehicle, fall back to
-        the demo pilot so the cockpit shows something flying."""
-        reason = " ".join(core.startup_notes) or "No joystick, throttle or pedals found."
-        self.devices.set_empty_text(reason)
-        if self.options.demo_fallback and config.mavlink is None and "demo" not in self._sources:
-            self.fly_demo()
-            self._show_startup_error(
-                f"{reason} Flying the demo pilot against the built-in vehicle; plug a device "
-                "in and press Look again."
-            )
+        return self.lifecycle.start()
 
     def stop_core(self) -> None:
-        core, thread = self.core, self.input_thread
-        self.core = None
-        self.input_thread = None
-        self.tuning.set_core(None)
-        self._show_motion_page(False)
-        self.alarm.update("")  # no core, no state to sound an alarm about
-        if core is None:
-            return
-        if thread is not None and not thread.stop():
-            log.error("input thread did not stop within its timeout")
-        core.stop()
+        self.lifecycle.stop()
 
-    def _show_startup_error(self, text: str) -> None:
+    def fly_demo(self) -> None:
+        self.lifecycle.fly_demo()
+
+    def rescan(self) -> None:
+        self.lifecycle.rescan()
+
+    def apply_connection(self, settings: GuiSettings) -> None:
+        self.lifecycle.apply_connection(settings)
+
+    def acknowledge_alarm(self) -> None:
+        self.alarm_wiring.acknowledge()
+
+    def set_alarm_muted(self, muted: bool) -> None:
+        self.alarm_wiring.set_muted(muted)
+
+    def is_compact(self) -> bool:
+        """True when the window shows the compact (tabbed) arrangement."""
+        return self.body.is_compact()
+
+    def select_tab(self, name: str) -> bool:
+        """Show the tab whose title is `name` (case-insensitive); False when there is none."""
+        return self.layout_control.select_tab(name)
+
+    def tab_names(self) -> list[str]:
+        return self.layout_control.tab_names()
+
+    def show_startup_error(self, text: str) -> None:
         self.startup_label.setText(text)
         self.startup_label.setVisible(bool(text))
 
-    def _show_profile_problems(self, problems: list[str]) -> None:
+    def show_profile_problems(self, problems: list[str]) -> None:
         """Broken, duplicate or shadowing profile files (the store's `FILE: FIELD: problem`
         lines): the first on screen, all of them in the tooltip; the files stay untouched."""
         if not problems:
@@ -740,65 +400,20 @@ class MainWindow(QMainWindow):
             return
         more = f" (and {len(problems) - 1} more: see the tooltip)" if len(problems) > 1 else ""
         note = f"Profile file problem: {problems[0]}{more}"
-        self._show_startup_error(f"{self._startup_error} {note}".strip())
+        self.show_startup_error(f"{self.lifecycle.startup_error} {note}".strip())
         self.startup_label.setToolTip("\n".join(problems))
 
-    def _show_motion_page(self, live: bool) -> None:
+    def show_motion_page(self, live: bool) -> None:
         if self.motion_panel is None:
             return
-        if self.motion_message.text() != self._motion_note:
-            self.motion_message.setText(self._motion_note)
+        note = self.lifecycle.motion_note
+        if self.motion_message.text() != note:
+            self.motion_message.setText(note)
         index = 1 if live else 0
         if self.motion_stack.currentIndex() != index:
             self.motion_stack.setCurrentIndex(index)
 
-    def fly_demo(self) -> None:
-        """The demo pilot with the built-in vehicle; engages and arms by itself once neutral."""
-        self._sources = ("demo",)
-        self._fly = True
-        self.start_core()
-
-    def rescan(self) -> None:
-        self._sources = tuple(self.settings.sources) or ("evdev",)
-        self._fly = False  # --fly and the demo's automatic engage never carry over to devices
-        self.start_core()
-
-    def apply_connection(self, settings: GuiSettings) -> None:
-        """Connect with the new settings; they are saved only once the new connection came
-        up. A bad URL is refused before the running connection is touched; a connection that
-        fails to start brings the previous one back, and the reason is shown."""
-        # The signing key: none with the built-in vehicle (it does not sign), and one that reads.
-        key_errors = [p for p in settings.problems() if p.startswith("signing_key_file")]
-        url_error = (
-            _connection_error(settings.mavlink)
-            or "".join(key_errors[:1])
-            or settings.signing_key_problem()
-        )
-        if url_error:
-            self.connections.set_status(f"not applied: {url_error}")
-            self.statusBar().showMessage(f"connection not applied: {url_error}", STATUS_MESSAGE_MS)
-            return
-        previous = (self.settings, self.options)
-        self.settings = settings
-        self.options = replace(self.options, mavlink=None, motion_out=None, motion_config=None)
-        if not self.start_core() or self.core is None:
-            error = self._startup_error or self.startup_label.text()
-            self.settings, self.options = previous
-            restored = self.start_core()
-            back = "; back on the previous connection" if restored else ""
-            self.connections.set_status(f"not applied, not saved: {error}{back}")
-            if restored:
-                self._show_startup_error(f"New connection failed: {error}{back}.")
-            return
-        self._save_settings()
-        status = f"connected: {self.core.link_url or 'built-in vehicle'} (saved)"
-        if self.core.motion is not None:
-            status += f"; motion output to {self.core.config.motion_out}"
-        if self._startup_error:
-            status += f". {self._startup_error}"
-        self.connections.set_status(status)
-
-    def _save_settings(self) -> None:
+    def save_settings(self) -> None:
         try:
             save_settings(self.settings, self._settings_file)
         except OSError as exc:
@@ -853,8 +468,8 @@ class MainWindow(QMainWindow):
             return
         self.statusBar().showMessage(f"motion preset: {name}", STATUS_MESSAGE_MS)
 
-    def _input_failed(self, message: str) -> None:
-        self._show_startup_error(f"The input thread stopped: {message}. Press Look again.")
+    def input_failed(self, message: str) -> None:
+        self.show_startup_error(f"The input thread stopped: {message}. Press Look again.")
 
     def _log_folder(self) -> Path:
         """Where session logs go: --log-dir, else the remembered folder, else the default."""
@@ -866,7 +481,7 @@ class MainWindow(QMainWindow):
 
     def _log_folder_chosen(self, path: Path) -> None:
         self.settings.log_dir = str(path)
-        self._save_settings()
+        self.save_settings()
         self.statusBar().showMessage(f"session logs go to {path}", STATUS_MESSAGE_MS)
 
     def start_log(self) -> None:
@@ -1015,7 +630,7 @@ class MainWindow(QMainWindow):
                 if part
             )
         self.banner.set_state(state, reason, armed=snap.vehicle.armed)
-        self._refresh_alarm(snap)
+        self.alarm_wiring.refresh(snap)
         if control is not None:
             self._show_control(control)
         self.vehicle.set_vehicle(snap.vehicle)
@@ -1043,7 +658,7 @@ class MainWindow(QMainWindow):
                 self.statusBar().showMessage(f"session log: {status.error}", STATUS_MESSAGE_MS)
             self._last_log_error = status.error or ""
         if self.motion_panel is not None:
-            self._show_motion_page(snap.motion is not None)
+            self.show_motion_page(snap.motion is not None)
             if snap.motion is not None and self.motion_panel.isVisible():
                 self.motion_panel.update_snapshot(snap.motion)
         if self.refresh_count % PLOT_DIVIDER == 1:
@@ -1063,8 +678,7 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ the authority's view
     def _core_alive(self, core: Any) -> bool:
         """A core whose input loop runs (or one just started, still bringing it up)."""
-        running = getattr(core, "running", True)
-        return bool(running) or time.monotonic() - self._core_started_at < CORE_START_GRACE_S
+        return self.lifecycle.alive(core, CORE_START_GRACE_S)
 
     def _show_control(self, control: Any) -> None:
         """Engage / Arm enabled only when the authority would take them, the blocker as the
@@ -1203,10 +817,10 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ shutdown
     def closeEvent(self, event: QCloseEvent) -> None:
         self.timer.stop()
-        self.alarm.update("")  # silences a tone still repeating
+        self.alarm_wiring.silence()  # silences a tone still repeating
         self._every_window.remove()
         self.arm_key.remove()
         self.settings.geometry = bytes(self.saveGeometry().toHex()).decode("ascii")
-        self._save_settings()
+        self.save_settings()
         self.stop_core()
         super().closeEvent(event)

@@ -1,0 +1,284 @@
+"""The cockpit window's control core: build it from the settings and sources, start it (leaving
+out a part that fails, and saying so), run its input loop on `app.threads.InputThread`, stop it,
+and apply a new connection from the Connections tab.
+
+`CoreLifecycle` owns the running `CockpitCore` and its input thread; `MainWindow.core` reads it.
+It decides nothing about safety: the core's authority does. GUI thread only; never on the
+control path (starting a core is the operator's request, not a frame).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from app.settings import GuiSettings
+from app.window_layout import NO_MOTION_TEXT
+
+if TYPE_CHECKING:
+    from app.main_window import MainWindow
+
+log = logging.getLogger(__name__)
+
+STATUS_MESSAGE_MS = 8000
+# With the demo pilot and no mode chosen, as the bridge does: its circuit needs the sticks'
+# throttle (PX4's default Position mode holds altitude instead, so it climbed only 3-4 m).
+DEMO_MODE_TEXT = (
+    "demo pilot: asking the vehicle for its manual-throttle mode (PX4 STABILIZED / ArduPilot "
+    "STABILIZE); choose another under Connections → Mode at connect"
+)
+
+
+@dataclass(frozen=True, slots=True)
+class StartOptions:
+    """How the window starts its core (from the command line)."""
+
+    sources: tuple[str, ...] = ("evdev",)
+    fly: bool = False  # engage and arm automatically once neutral (`--demo` implies it)
+    log_dir: Path | None = None
+    mavlink: str | None = None  # overrides the remembered connection for this run only
+    motion_out: str | None = None  # overrides the remembered motion output for this run only
+    motion_config: str | None = None  # overrides the remembered motion config for this run only
+    # No device found and the built-in vehicle in use: fly the demo pilot instead (bare start).
+    demo_fallback: bool = False
+
+
+def connection_error(url: str) -> str:
+    """What is wrong with a MAVLink URL, in words ("" = fine or empty: the built-in vehicle)."""
+    if not url or not url.strip():
+        return ""
+    from app.core.link import validate_connection
+
+    # Pure: it opens nothing, and returns the problem in words (None = it can be tried).
+    return validate_connection(url.strip()) or ""
+
+
+def default_core_factory(config: Any) -> Any:
+    from app.core.engine import CockpitCore
+
+    return CockpitCore(config)
+
+
+class CoreLifecycle:
+    """Start / stop / apply-and-reconnect of the window's one `CockpitCore`."""
+
+    def __init__(
+        self,
+        window: MainWindow,
+        core_factory: Callable[[Any], Any],
+        listener: Callable[[str, object], None],
+    ) -> None:
+        self.w = window
+        self._factory = core_factory
+        self._listener = listener
+        self.core: Any | None = None
+        self.input_thread: Any | None = None
+        self.sources: tuple[str, ...] = window.options.sources
+        self.fly = window.options.fly
+        self.startup_error = ""
+        self.motion_note = NO_MOTION_TEXT
+        self.started_at = 0.0
+
+    # ------------------------------------------------------------------ start / stop
+    def start(self) -> bool:
+        """(Re)build the core from the settings and sources; False (and a message in the window,
+        no modal dialog) when it could not start. A part that fails is left out and said so in
+        the window, the rest flies: a bad motion output → no motion platform; devices that
+        cannot be opened → no sources (the vehicle link and the demo button still work)."""
+        from app.core.engine import CoreConfig
+
+        w = self.w
+        self.stop()
+        s = w.settings
+        o = w.options
+        mavlink = o.mavlink if o.mavlink is not None else s.mavlink
+        motion_out = (o.motion_out if o.motion_out is not None else s.motion_out).strip()
+        motion_text = o.motion_config if o.motion_config is not None else s.motion_config
+        motion_config = replace(s, motion_config=motion_text).motion_config_path()
+        mode = s.mode.strip() or None
+        demo_mode = mode is None and "demo" in self.sources
+        if demo_mode:
+            from app.core.link import MANUAL_THROTTLE
+
+            mode = MANUAL_THROTTLE
+        config = CoreConfig(
+            sources=list(self.sources),
+            mavlink=mavlink or None,
+            protocol=s.protocol,
+            send_mode=s.send_mode,
+            rate_cap_hz=s.rate_cap_hz,  # None: the link's automatic cap (radio budget)
+            keepalive_hz=s.keepalive_hz,
+            fixed_hz=s.fixed_hz,
+            signing_key_file=s.signing_key_path() if mavlink else None,
+            mode=mode,
+            log_dir=o.log_dir,
+            motion_out=motion_out or None,
+            motion_config=motion_config,
+            auto_engage=self.fly,
+            auto_arm=self.fly,
+        )
+        # --fly / the demo button: one-shot, for this core only (the authority arms once, on
+        # its first engage). A later reconnect or rescan does not fly by itself again.
+        self.fly = False
+        core, ran, failures = self._start_first_that_works(config)
+        errors = list(dict.fromkeys(str(exc) for _cfg, exc in failures))
+        self.startup_error = " ".join(errors)
+        # The motion output's own error: one that only attempts with the motion output raised.
+        without_motion = {str(exc) for cfg, exc in failures if cfg.motion_out is None}
+        motion_errors = [
+            str(exc)
+            for cfg, exc in failures
+            if cfg.motion_out is not None and str(exc) not in without_motion
+        ]
+        self.motion_note = NO_MOTION_TEXT
+        if core is None:
+            if motion_out:
+                self.motion_note = "Motion output not running: the cockpit could not start."
+            w.show_startup_error(f"Cannot start: {self.startup_error}")
+            w.timer.start()  # the refresh shows NO CONTROL CORE, never a stale state
+            w.refresh()
+            return False
+        dropped = []
+        if motion_out and ran.motion_out is None:
+            dropped.append("without the motion platform")
+            reason = motion_errors[0] if motion_errors else self.startup_error
+            self.motion_note = (
+                f"Motion output not running — {reason}\n"
+                "Fix it in Connections; the cockpit flies without it."
+            )
+        if self.sources and not ran.sources:
+            dropped.append("without input devices")
+        if dropped:
+            self.startup_error += f" Flying {' and '.join(dropped)}."
+        self.core = core
+        self.started_at = time.monotonic()
+        w.show_startup_error(self.startup_error)
+        w.show_profile_problems(core.profiles.problems)
+        w.show_motion_page(core.snapshot().motion is not None)
+        from app.threads import InputThread
+
+        self.input_thread = InputThread(body=core.run_input, wake=core.wake)
+        self.input_thread.failed.connect(w.input_failed)
+        self.input_thread.start()
+        w.tuning.set_core(core)
+        w.timer.start()
+        connected = f"connected to {core.link_url or 'the built-in vehicle'}"
+        if demo_mode:
+            connected += f"; {DEMO_MODE_TEXT}"
+        w.statusBar().showMessage(connected, STATUS_MESSAGE_MS)
+        w.core_started.emit()
+        if not core.snapshot().devices:
+            self._no_devices(core, config)
+        return True
+
+    def _start_first_that_works(self, config: Any) -> tuple[Any | None, Any, list[tuple]]:
+        """Start `config`; on a CoreError try it without the motion output, then without the
+        sources, then without both. Returns (core or None, the config that ran, and each failed
+        attempt as (config, CoreError))."""
+        from app.core.engine import CoreError
+
+        attempts = [config]
+        if config.motion_out:
+            attempts.append(replace(config, motion_out=None))
+        if config.sources:
+            attempts.append(replace(config, sources=[]))
+            if config.motion_out:
+                attempts.append(replace(config, sources=[], motion_out=None))
+        failures: list[tuple] = []
+        for attempt in attempts:
+            core = self._factory(attempt)
+            # Listen before start: the first events (link up, the mode asked for and its
+            # answer) come within milliseconds of it and must not be lost.
+            core.add_listener(self._listener)
+            try:
+                core.start()
+            except CoreError as exc:
+                core.stop()  # a half-started core (link, built-in vehicle) must not linger
+                failures.append((attempt, exc))
+                continue
+            return core, attempt, failures
+        return None, config, failures
+
+    def _no_devices(self, core: Any, config: Any) -> None:
+        """Say why no device is listed; on a bare start with the built-in vehicle, fall back to
+        the demo pilot so the cockpit shows something flying."""
+        w = self.w
+        reason = " ".join(core.startup_notes) or "No joystick, throttle or pedals found."
+        w.devices.set_empty_text(reason)
+        if w.options.demo_fallback and config.mavlink is None and "demo" not in self.sources:
+            self.fly_demo()
+            w.show_startup_error(
+                f"{reason} Flying the demo pilot against the built-in vehicle; plug a device "
+                "in and press Look again."
+            )
+
+    def stop(self) -> None:
+        w = self.w
+        core, thread = self.core, self.input_thread
+        self.core = None
+        self.input_thread = None
+        w.tuning.set_core(None)
+        w.show_motion_page(False)
+        w.alarm_wiring.silence()  # no core, no state to sound an alarm about
+        if core is None:
+            return
+        if thread is not None and not thread.stop():
+            log.error("input thread did not stop within its timeout")
+        core.stop()
+
+    def alive(self, core: Any, grace_s: float) -> bool:
+        """A core whose input loop runs (or one just started, still bringing it up)."""
+        running = getattr(core, "running", True)
+        return bool(running) or time.monotonic() - self.started_at < grace_s
+
+    # ------------------------------------------------------------------ operator requests
+    def fly_demo(self) -> None:
+        """The demo pilot with the built-in vehicle; engages and arms by itself once neutral."""
+        self.sources = ("demo",)
+        self.fly = True
+        self.start()
+
+    def rescan(self) -> None:
+        self.sources = tuple(self.w.settings.sources) or ("evdev",)
+        self.fly = False  # --fly and the demo's automatic engage never carry over to devices
+        self.start()
+
+    def apply_connection(self, settings: GuiSettings) -> None:
+        """Connect with the new settings; they are saved only once the new connection came
+        up. A bad URL is refused before the running connection is touched; a connection that
+        fails to start brings the previous one back, and the reason is shown."""
+        w = self.w
+        # The signing key: none with the built-in vehicle (it does not sign), and one that reads.
+        key_errors = [p for p in settings.problems() if p.startswith("signing_key_file")]
+        url_error = (
+            connection_error(settings.mavlink)
+            or "".join(key_errors[:1])
+            or settings.signing_key_problem()
+        )
+        if url_error:
+            w.connections.set_status(f"not applied: {url_error}")
+            w.statusBar().showMessage(f"connection not applied: {url_error}", STATUS_MESSAGE_MS)
+            return
+        previous = (w.settings, w.options)
+        w.settings = settings
+        w.options = replace(w.options, mavlink=None, motion_out=None, motion_config=None)
+        if not self.start() or self.core is None:
+            error = self.startup_error or w.startup_label.text()
+            w.settings, w.options = previous
+            restored = self.start()
+            back = "; back on the previous connection" if restored else ""
+            w.connections.set_status(f"not applied, not saved: {error}{back}")
+            if restored:
+                w.show_startup_error(f"New connection failed: {error}{back}.")
+            return
+        w.save_settings()
+        status = f"connected: {self.core.link_url or 'built-in vehicle'} (saved)"
+        if self.core.motion is not None:
+            status += f"; motion output to {self.core.config.motion_out}"
+        if self.startup_error:
+            status += f". {self.startup_error}"
+        w.connections.set_status(status)
