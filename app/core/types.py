@@ -233,12 +233,38 @@ class StatusText:
     text: str
 
 
+# Freshness (docs/safety.md "Freshness"): a value is current while the message that carries it
+# was heard within FRESH_S (streamed telemetry) or HEARTBEAT_FRESH_S (the heartbeat's fields).
+FRESH_S = 1.5
+HEARTBEAT_FRESH_S = 3.5
+HEARTBEAT_FIELDS = frozenset(
+    {"link_up", "system_id", "component_id", "autopilot", "mode", "armed", "mav_type"}
+)
+
+
+@dataclass(frozen=True, slots=True)
+class HeardVehicle:
+    """One autopilot heard on the link (flown or not): what its last heartbeat said."""
+
+    system_id: int
+    component_id: int
+    autopilot: str
+    mav_type: int
+    armed: bool
+    address: tuple[str, int] | None
+    t_heard_ns: int
+
+
 @dataclass(frozen=True, slots=True)
 class VehicleState:
     """Thread-safe snapshot of the vehicle as telemetry last described it (immutable).
 
     Angles in radians, rates in rad/s, distances in metres, speeds in m/s, NED frame for
-    velocities. `t_*_ns` are monotonic receive times (0 = never received)."""
+    velocities. `t_*_ns` are monotonic receive times (0 = never received); `t_heard` has the
+    receive time of the message that last set each field (`heard_ns`, `age_s`, `fresh`).
+    `epoch` increases on every vehicle change (another system id, the same id from a new
+    address, a reboot), `change_reason` says which. `vehicles`: every autopilot heard.
+    `system_id` is never 0 and a ground station's heartbeat is never the vehicle."""
 
     link_up: bool = False
     system_id: int = 0
@@ -270,3 +296,28 @@ class VehicleState:
     t_heartbeat_ns: int = 0
     t_attitude_ns: int = 0
     t_position_ns: int = 0
+    t_last_message_ns: int = 0  # any message from the vehicle
+    prearm_ok: bool | None = None  # SYS_STATUS health bit PREARM_CHECK; None = no SYS_STATUS
+    mav_type: int = 0
+    address: tuple[str, int] | None = None
+    epoch: int = 0
+    change_reason: str = ""
+    vehicles: tuple[HeardVehicle, ...] = ()
+    t_heard: dict[str, int] = field(default_factory=dict)
+
+    def heard_ns(self, name: str) -> int:
+        """Monotonic ns when the message carrying `name` was last received (0 = never)."""
+        if name in HEARTBEAT_FIELDS:
+            return self.t_heartbeat_ns
+        return self.t_heard.get(name, 0)
+
+    def age_s(self, name: str, now_ns: int) -> float | None:
+        """Seconds since `name` was last heard; None when it never was."""
+        heard = self.heard_ns(name)
+        return None if heard == 0 else max(0.0, (now_ns - heard) / 1e9)
+
+    def fresh(self, name: str, now_ns: int) -> bool:
+        """Heard within its freshness window (FRESH_S; the heartbeat's fields HEARTBEAT_FRESH_S)."""
+        age = self.age_s(name, now_ns)
+        limit = HEARTBEAT_FRESH_S if name in HEARTBEAT_FIELDS else FRESH_S
+        return age is not None and age <= limit

@@ -203,7 +203,10 @@ def test_garbage_on_the_gcs_port_is_counted_and_ignored(sim_link):
     assert link.vehicle().link_up
 
 
-def test_link_lost_within_3_5_s_and_recovered(sim):
+def test_link_lost_within_1_5_s_of_streamed_telemetry_and_recovered(sim):
+    """Issue 19.7: a vehicle that streams telemetry is lost 1.5 s after its last message (not
+    3 s after its last heartbeat); the same vehicle back (restarted: its time since boot went
+    backwards) is a vehicle change, said once."""
     port = sim.address[1]
     events: list[tuple[float, str]] = []
     link = MavlinkLink(f"udpout:127.0.0.1:{port}")
@@ -211,17 +214,23 @@ def test_link_lost_within_3_5_s_and_recovered(sim):
     link.add_listener(lambda kind, _detail: events.append((time.monotonic(), kind)))
     link.start()
     try:
-        assert wait_for(lambda: link.vehicle().link_up)
+        assert wait_for(lambda: link.vehicle().link_up and link.vehicle().t_attitude_ns > 0)
+        # Up for a while, so the restarted one's time since boot is clearly behind it.
+        assert wait_for(lambda: sim._boot_ms() > 2500)
         sim.stop()
         killed = time.monotonic()
         assert wait_for(lambda: any(k == "link_lost" for _t, k in events), 4.0)
         lost_at = next(t for t, k in events if k == "link_lost")
-        assert lost_at - killed <= 3.5
+        assert 1.0 <= lost_at - killed <= 2.5  # 1.5 s after the last message, generous
         assert not link.vehicle().link_up and not link.stats().link_up
+        epoch = link.vehicle().epoch
         revived = SimVehicle(f"udpin:127.0.0.1:{port}").start()
         try:
             assert wait_for(lambda: link.vehicle().link_up, 3.0)
-            assert [k for _t, k in events] == ["link_up", "link_lost", "link_up"]
+            assert wait_for(lambda: link.vehicle().epoch == epoch + 1, 3.0)
+            assert "restarted" in link.vehicle().change_reason
+            kinds = [k for _t, k in events if k in ("link_up", "link_lost", "vehicle_changed")]
+            assert kinds == ["link_up", "link_lost", "link_up", "vehicle_changed"]
         finally:
             revived.stop()
     finally:

@@ -91,6 +91,8 @@ class PendingCommand:
     ack_result: int | None = None
     t_ack_ns: int = 0
     until_disarmed: bool = False
+    refusal: int | None = None  # until_disarmed: the last non-accepting answer (DENIED...)
+    refusals: int = 0
 
 
 # send(command id, confirmation, 7 params) -> written
@@ -195,9 +197,19 @@ class CommandQueue:
                 cmd.next_send_ns = now + 10 * cmd.interval_ns  # it is working on it: stop nagging
                 return
             if cmd.until_disarmed and result != mavlink2.MAV_RESULT_ACCEPTED:
-                return  # force disarm keeps going until accepted or disarmed
-            cmd.ack_result = result
-            cmd.t_ack_ns = now
+                # Force disarm keeps going until accepted or disarmed; the answer is said once
+                # per change ("denied by the vehicle: <its words>").
+                cmd.refusals += 1
+                changed = cmd.refusal != result
+                cmd.refusal = result
+            else:
+                changed = None
+                cmd.ack_result = result
+                cmd.t_ack_ns = now
+        if changed is not None:
+            if changed:
+                self._emit("command_refused", (cmd.name, self._refusal_result(cmd)))
+            return
         if self._statustext_since(cmd.t_first_ns) is not None:
             self._finish_acked(cmd)
 
@@ -234,6 +246,9 @@ class CommandQueue:
             if cmd.attempts_left > 0:
                 self._transmit(cmd, now)
                 continue
+            if cmd.refusal is not None:  # answered, just not yes: say so, not "no answer"
+                self.finish(cmd, self._refusal_result(cmd))
+                continue
             last = self._statustext_since(cmd.t_first_ns)
             text = (
                 f"{cmd.verb}: no answer from system {self._target_system()} "
@@ -242,6 +257,24 @@ class CommandQueue:
             if last is not None:
                 text += f" (vehicle said: {last.text})"
             self.finish(cmd, CommandResult(False, text))
+
+    def _refusal_result(self, cmd: PendingCommand) -> CommandResult:
+        word = RESULT_WORDS.get(cmd.refusal, f"answered {cmd.refusal}")
+        if cmd.refusal in (mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_FAILED):
+            word = f"{word} by the vehicle"
+        text = f"{cmd.verb} {word} ({cmd.refusals} of {cmd.attempts} tries answered so)"
+        said = self._statustext_since(cmd.t_first_ns)
+        if said is not None:
+            text += f": {statustext_detail(said.text)}"
+        return CommandResult(False, text, cmd.refusal)
+
+    def cancel(self, name: str, text: str) -> bool:
+        """End the command `name` in flight now (no more sends). True if there was one."""
+        with self._lock:
+            found = [c for c in self._commands.values() if c.name == name]
+        for cmd in found:
+            self.finish(cmd, CommandResult(False, text))
+        return bool(found)
 
     def fail_all(self, why: str) -> None:
         with self._lock:

@@ -53,23 +53,43 @@ from app.core.link.send_policy import (
 from app.core.link.signing import enable_signing
 from app.core.link.stats import LATENCY_WINDOW, STATS_MAX_AGE_NS, LinkStats, percentile_ms
 from app.core.link.telemetry import (
+    AUTOPILOTS,
+    REBOOT_STEP_MS,
     STATE_UPDATES,
     StatusTextAssembler,
+    boot_time_ms,
     heartbeat_changes,
+    hold_mode_name,
     is_vehicle_heartbeat,
+    land_mode_name,
     mode_names,
     mode_params,
     resolve_mode_name,
 )
-from app.core.types import ControlFrame, FrameResult, StatusText, VehicleState
+from app.core.types import (
+    FRESH_S,
+    HEARTBEAT_FRESH_S,
+    ControlFrame,
+    FrameResult,
+    HeardVehicle,
+    StatusText,
+    VehicleState,
+)
 
 log = logging.getLogger(__name__)
 
-LINK_LOST_AFTER_S = 3.0
+# Link lost (docs/safety.md "Freshness"): no message at all from the vehicle for this long. A
+# vehicle that streams telemetry is given FRESH_S, one that only sends heartbeats (1 Hz) more.
+LINK_LOST_AFTER_S = HEARTBEAT_FRESH_S
+TELEMETRY_LOST_AFTER_S = FRESH_S
+_STREAMING_NS = 2_000_000_000  # telemetry this close before its last message: it streams
+_LAST_MESSAGE_STEP_NS = 50_000_000  # VehicleState.t_last_message_ns is this exact, at worst
+HEARD_VEHICLES_KEEP_NS = 30_000_000_000  # a vehicle silent this long leaves the list
 HEARTBEAT_PERIOD_S = 1.0
-DEFAULT_TARGET_SYSTEM = (
-    1  # MANUAL_CONTROL target before any vehicle heartbeat (ArduPilot/PX4 default)
-)
+# MANUAL_CONTROL target before any vehicle heartbeat (ArduPilot/PX4 default; --target-system
+# when given). The safety authority sends no sticks before a vehicle is known; only direct use
+# of the link does. A target of 0 (broadcast) is never used: a vehicle's id is never 0.
+DEFAULT_TARGET_SYSTEM = 1
 DEFAULT_TARGET_COMPONENT = 1
 STATUSTEXT_KEEP = 20
 _READ_SIZE = 4096
@@ -78,6 +98,10 @@ _RX_TIMEOUT_S = 0.1
 _TIMER_MAX_WAIT_S = 0.05
 
 Listener = Callable[[str, Any], None]
+
+
+def _address(addr: tuple[str, int] | None) -> str:
+    return f"{addr[0]}:{addr[1]}" if addr else "the link"
 
 
 class MavlinkLink:
@@ -98,10 +122,16 @@ class MavlinkLink:
         command_attempts: int = 5,
         signing_key: bytes | None = None,
         initial_mode: str | None = None,
+        target_system: int | None = None,
+        telemetry_lost_after_s: float = TELEMETRY_LOST_AFTER_S,
     ) -> None:
         if protocol not in PROTOCOLS:
             raise LinkError(f"protocol {protocol!r} unknown: use one of {', '.join(PROTOCOLS)}")
         _device, baud = parse_connection(url)
+        if target_system is not None and not 0 < target_system < 256:
+            raise LinkError(f"target system {target_system}: must be 1..255 (0 is broadcast)")
+        # None: the first autopilot heard becomes the vehicle (and stays it for the run).
+        self.target_system = target_system
         self.url = url
         self.system_id = system_id
         self.component_id = component_id
@@ -131,6 +161,7 @@ class MavlinkLink:
         # that attach their listener after start() and missed the "mode_request" event.
         self.mode_request: tuple[str, str] | None = None
         self._lost_after_ns = int(link_lost_after_s * 1e9)
+        self._telemetry_lost_after_ns = int(telemetry_lost_after_s * 1e9)
 
         self._conn: Any = None
         self._mav: Any = None
@@ -164,10 +195,15 @@ class MavlinkLink:
         # Receive side.
         self._state_lock = threading.Lock()
         self._vehicle = VehicleState()
-        self._target = (DEFAULT_TARGET_SYSTEM, DEFAULT_TARGET_COMPONENT)
+        self._target = (target_system or DEFAULT_TARGET_SYSTEM, DEFAULT_TARGET_COMPONENT)
         self._vehicle_known = False
         self._mav_type = mavlink2.MAV_TYPE_GENERIC
         self._last_vehicle_hb_ns = 0
+        self._last_vehicle_msg_ns = 0
+        self._last_telemetry_ns = 0
+        self._boot_ms: dict[str, int] = {}  # per message type: the vehicle's last time_boot_ms
+        self._epoch = 0  # the vehicle's epoch (VehicleState.epoch); guarded by _cond for submit
+        self._heard: dict[tuple[int, int], HeardVehicle] = {}
         self._statustexts: deque[StatusText] = deque(maxlen=STATUSTEXT_KEEP)
         self._chunks = StatusTextAssembler()
         self._bad_datagrams = 0
@@ -271,15 +307,29 @@ class MavlinkLink:
         self._listeners = [cb for cb in self._listeners if cb is not callback]
 
     # ------------------------------------------------------------------ stick commands
-    def submit(self, frame: ControlFrame) -> None:
-        """Hand over the newest frame; never blocks on the network or the receive side."""
+    def submit(self, frame: ControlFrame, epoch: int | None = None) -> None:
+        """Hand over the newest frame; never blocks on the network or the receive side.
+
+        `epoch`: the vehicle epoch the frame is meant for (the one the operator engaged with).
+        When the vehicle has changed since, the frame is dropped ("stopped"): no stick frame
+        reaches a vehicle the operator did not engage with, whatever the caller saw last."""
         now = time.monotonic_ns()
         key = self._wire_key(frame)
         with self._cond:
-            gen = self._schedule.gen
-            action, superseded, wake = self._schedule.submit(frame, now, key)
+            # Checked under _cond: a vehicle change bumps the epoch and stops the schedule under
+            # it too, so a frame either is refused here or its generation is already stale.
+            if epoch is not None and epoch != self._epoch:
+                action, superseded, wake = "wrong vehicle", None, False
+            else:
+                gen = self._schedule.gen
+                action, superseded, wake = self._schedule.submit(frame, now, key)
             if wake:
                 self._cond.notify()
+        if action == "wrong vehicle":
+            with self._send_lock:
+                self._stopped += 1
+            self._report(FrameResult(frame, "stopped", protocol=self.protocol))
+            return
         if superseded is not None:
             self._count_superseded(superseded)
         if action == "send":
@@ -427,13 +477,22 @@ class MavlinkLink:
             with self._send_lock:
                 self._heartbeats += 1
 
+    def _lost_after(self) -> int:
+        """How long the vehicle may be silent (no message at all): FRESH_S for a vehicle that
+        was streaming telemetry up to its last message, HEARTBEAT_FRESH_S for heartbeats only."""
+        streams = (
+            self._last_telemetry_ns > 0
+            and self._last_telemetry_ns >= self._last_vehicle_msg_ns - _STREAMING_NS
+        )
+        return self._telemetry_lost_after_ns if streams else self._lost_after_ns
+
     def _check_link(self, now: int) -> None:
         with self._state_lock:
-            if not self._vehicle.link_up or now - self._last_vehicle_hb_ns < self._lost_after_ns:
+            if not self._vehicle.link_up or now - self._last_vehicle_msg_ns < self._lost_after():
                 return
             self._vehicle = replace(self._vehicle, link_up=False)
-            silent_s = (now - self._last_vehicle_hb_ns) / 1e9
-        log.warning("link lost: no heartbeat from system %d for %.1f s", self._target[0], silent_s)
+            silent_s = (now - self._last_vehicle_msg_ns) / 1e9
+        log.warning("link lost: no message from system %d for %.1f s", self._target[0], silent_s)
         self._emit("link_lost", silent_s)
 
     def _emit(self, kind: str, detail: Any) -> None:
@@ -520,6 +579,20 @@ class MavlinkLink:
         if addr != self._vehicle_addr:
             self._spoofs_ignored += 1
             return
+        self._last_vehicle_msg_ns = now
+        boot = boot_time_ms(msg)
+        if boot is not None:
+            last = self._boot_ms.get(kind)
+            self._boot_ms[kind] = boot
+            if last is not None and boot < last - REBOOT_STEP_MS:
+                self._vehicle_changed(
+                    f"system {self._target[0]} restarted (its time since boot went back from "
+                    f"{last / 1000:.1f} s to {boot / 1000:.1f} s)",
+                    now,
+                )
+        if now - self._vehicle.t_last_message_ns > _LAST_MESSAGE_STEP_NS:
+            with self._state_lock:  # not per message: this snapshot is replaced at most 20 Hz
+                self._vehicle = replace(self._vehicle, t_last_message_ns=now)
         if kind == "STATUSTEXT":
             self._on_statustext(msg, now)
         elif kind == "COMMAND_ACK":
@@ -527,8 +600,15 @@ class MavlinkLink:
         else:
             update = STATE_UPDATES.get(kind)
             if update is not None:
+                self._last_telemetry_ns = now
                 with self._state_lock:
-                    self._vehicle = replace(self._vehicle, **update(msg, self._vehicle, now))
+                    v = self._vehicle
+                    changes = update(msg, v, now)
+                    heard = dict(v.t_heard)
+                    for name in changes:
+                        if not name.startswith("t_"):
+                            heard[name] = now
+                    self._vehicle = replace(v, **changes, t_heard=heard, t_last_message_ns=now)
 
     def _on_command_ack(self, msg: Any, now: int) -> None:
         """An ack counts only from the vehicle's own component and only when addressed to us.
@@ -556,35 +636,187 @@ class MavlinkLink:
 
     def _on_heartbeat(self, msg: Any, now: int, addr: tuple[str, int] | None = None) -> None:
         if not is_vehicle_heartbeat(msg):
-            return  # another GCS, a gimbal, a companion computer
+            return  # another GCS, a gimbal, a companion computer, system id 0
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
         came_up = False
+        change = ""
         with self._state_lock:
-            if self._vehicle.link_up and (
-                (src, comp) != self._target or addr != self._vehicle_addr
-            ):
-                # A second vehicle, or someone claiming to be ours from another address: we
-                # stay on the first while it is alive. Armed / mode come only from it.
-                if (src, comp) == self._target:
+            heard = self._note_heard(msg, src, comp, addr, now)
+            v = self._vehicle
+            ours = self._vehicle_known and (src, comp) == self._target
+            if ours and addr == self._vehicle_addr:
+                pass  # the vehicle we fly
+            elif self.target_system is not None and src != self.target_system:
+                self._vehicle = replace(v, vehicles=heard)
+                return  # another vehicle: listed, never flown
+            elif self._vehicle_known and (not ours or v.link_up):
+                # Our vehicle is alive (the same ids from elsewhere: a spoof, or a restart we
+                # take once the old address fell silent), or another system: it is only listed.
+                # Another system id becomes the vehicle only when the operator chooses it.
+                if ours:
                     self._spoofs_ignored += 1
+                self._vehicle = replace(v, vehicles=heard)
                 return
-            if (src, comp) != self._target or not self._vehicle_known:
+            elif self._vehicle_known:
+                # Ours went silent and now speaks from a new address: restarted, or a new link.
+                change = (
+                    f"system {src} now at {_address(addr)} (was {_address(self._vehicle_addr)})"
+                )
+            if not self._vehicle_known or change:
                 log.info("vehicle found: system %d component %d at %s", src, comp, addr)
-            self._vehicle_addr = addr
-            self._target = (src, comp)
-            self._vehicle_known = True
-            self._mav_type = msg.type
+            first = not self._vehicle_known
             self._last_vehicle_hb_ns = now
-            came_up = not self._vehicle.link_up
-            self._vehicle = replace(self._vehicle, **heartbeat_changes(msg, now))
+            self._last_vehicle_msg_ns = now
+            came_up = not v.link_up
+            if first or change:
+                with self._cond:
+                    self._epoch += 1
+                    dropped = self._schedule.stop()
+                with self._send_lock:
+                    self._vehicle_addr = addr
+                    self._target = (src, comp)
+                self._boot_ms.clear()
+                self._vehicle_known = True
+                epoch = self._epoch
+            else:
+                dropped = None
+                epoch = v.epoch
+            self._mav_type = msg.type
+            self._vehicle = replace(
+                v,
+                **heartbeat_changes(msg, now),
+                mav_type=msg.type,
+                address=addr,
+                epoch=epoch,
+                change_reason=change or v.change_reason,
+                vehicles=heard,
+                t_last_message_ns=now,
+                prearm_ok=None if change else v.prearm_ok,
+            )
             state = self._vehicle
+        if change:
+            self._initial_mode_asked = False  # asked again of the new vehicle
+            self._after_change(change, dropped)
         if came_up:
             self._emit("link_up", state)
-            if self.initial_mode and not self._initial_mode_asked:
-                self._initial_mode_asked = True
-                self._ask_initial_mode(state)
+        if (came_up or change) and self.initial_mode and not self._initial_mode_asked:
+            self._initial_mode_asked = True
+            self._ask_initial_mode(state)
         if not state.armed:
             self._commands.on_disarmed(now)
+
+    def _note_heard(
+        self, msg: Any, src: int, comp: int, addr: tuple[str, int] | None, now: int
+    ) -> tuple[HeardVehicle, ...]:
+        """Every autopilot heard (under _state_lock): the list the operator chooses from."""
+        self._heard[(src, comp)] = HeardVehicle(
+            system_id=src,
+            component_id=comp,
+            autopilot=AUTOPILOTS.get(msg.autopilot, "unknown"),
+            mav_type=int(msg.type),
+            armed=bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
+            address=addr,
+            t_heard_ns=now,
+        )
+        old = [k for k, h in self._heard.items() if now - h.t_heard_ns > HEARD_VEHICLES_KEEP_NS]
+        for key in old:
+            del self._heard[key]
+        return tuple(self._heard[k] for k in sorted(self._heard))
+
+    def _vehicle_changed(self, reason: str, now: int) -> None:
+        """A reboot seen in the telemetry (receive thread): a new epoch, sticks stopped."""
+        with self._state_lock:
+            with self._cond:
+                self._epoch += 1
+                dropped = self._schedule.stop()
+            self._boot_ms.clear()
+            self._vehicle = replace(
+                self._vehicle, epoch=self._epoch, change_reason=reason, prearm_ok=None
+            )
+        self._initial_mode_asked = False
+        self._after_change(reason, dropped)
+        state = self._vehicle
+        if self.initial_mode:
+            self._initial_mode_asked = True
+            self._ask_initial_mode(state)
+
+    def _after_change(self, reason: str, dropped: ControlFrame | None) -> None:
+        """What a vehicle change does outside the state lock: the dropped frame is reported,
+        every command in flight to the old vehicle ends (never retried to the new one), and
+        listeners hear "vehicle_changed"."""
+        log.warning("vehicle changed: %s", reason)
+        if dropped is not None:
+            with self._send_lock:
+                self._stopped += 1
+            self._report(FrameResult(dropped, "stopped", protocol=self.protocol))
+        self._commands.fail_all(f"vehicle changed ({reason}): not sent again")
+        self._emit("vehicle_changed", reason)
+
+    def select_vehicle(self, system_id: int | None) -> str:
+        """Fly this system id from now on (None: the first autopilot heard). The operator's
+        vehicle choice; the safety authority must be disengaged (the core checks). When that
+        vehicle is heard already it becomes the vehicle at once (a vehicle change), else with
+        its next heartbeat. Returns what happened, in words."""
+        if system_id is not None and not 0 < system_id < 256:
+            raise LinkError(f"system id {system_id}: must be 1..255 (0 is broadcast)")
+        with self._state_lock:
+            self.target_system = system_id
+            if system_id is None or (self._vehicle_known and self._target[0] == system_id):
+                return f"flying system {self._target[0]}" if self._vehicle_known else "waiting"
+            heard = [h for h in self._heard.values() if h.system_id == system_id]
+            if not heard:
+                with self._cond:
+                    self._epoch += 1
+                    dropped = self._schedule.stop()
+                self._vehicle_known = False
+                with self._send_lock:
+                    self._target = (system_id, DEFAULT_TARGET_COMPONENT)
+                    self._vehicle_addr = None
+                self._vehicle = replace(
+                    self._vehicle,
+                    link_up=False,
+                    epoch=self._epoch,
+                    change_reason=f"system {system_id} chosen, not heard yet",
+                )
+                reason = f"system {system_id} chosen: waiting for its heartbeat"
+            else:
+                pick = heard[0]
+                old = self._target[0] if self._vehicle_known else None
+                with self._cond:
+                    self._epoch += 1
+                    dropped = self._schedule.stop()
+                with self._send_lock:
+                    self._target = (pick.system_id, pick.component_id)
+                    self._vehicle_addr = pick.address
+                self._vehicle_known = True
+                self._boot_ms.clear()
+                self._mav_type = pick.mav_type
+                now = time.monotonic_ns()
+                self._last_vehicle_hb_ns = self._last_vehicle_msg_ns = pick.t_heard_ns
+                self._last_telemetry_ns = 0
+                reason = f"system {old} -> system {pick.system_id} (chosen by the operator)"
+                self._vehicle = replace(
+                    VehicleState(),
+                    link_up=now - pick.t_heard_ns < self._lost_after_ns,
+                    system_id=pick.system_id,
+                    component_id=pick.component_id,
+                    autopilot=pick.autopilot,
+                    armed=pick.armed,
+                    mav_type=pick.mav_type,
+                    address=pick.address,
+                    epoch=self._epoch,
+                    change_reason=reason,
+                    vehicles=self._vehicle.vehicles,
+                    t_heartbeat_ns=pick.t_heard_ns,
+                    t_last_message_ns=pick.t_heard_ns,
+                )
+            state = self._vehicle
+        self._initial_mode_asked = False
+        self._after_change(reason, dropped)
+        if state.link_up and self.initial_mode:
+            self._initial_mode_asked = True
+            self._ask_initial_mode(state)
+        return reason
 
     def _on_statustext(self, msg: Any, now: int) -> None:
         entry = self._chunks.add(msg, now)
@@ -611,6 +843,10 @@ class MavlinkLink:
         return self._command(
             "disarm", "disarming", mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, 0.0)
         )
+
+    def cancel_force_disarm(self, why: str = "e-stop reset") -> bool:
+        """End a force disarm in flight at once (no more repeats). True if one was running."""
+        return self._commands.cancel("force_disarm", f"force disarm: cancelled ({why})")
 
     def force_disarm(self) -> CommandHandle:
         """param2 = 21196: disarm even in the air. Sends one COMMAND_LONG now, every call, and
@@ -642,6 +878,23 @@ class MavlinkLink:
         verb = f"mode {name}"
         p1, p2, p3 = mode_params(name, state.autopilot, self._mav_type)
         return self._command("set_mode", verb, mavlink2.MAV_CMD_DO_SET_MODE, (p1, p2, p3))
+
+    def resolve_mode(self, name: str) -> str:
+        """The autopilot's own name for `name` (aliases such as "manual-throttle", "land",
+        "hold" resolved). Raises LinkError listing the valid modes; before any heartbeat the
+        autopilot is unknown and that is said."""
+        if not self._vehicle_known:
+            raise LinkError(f"mode {name}: no vehicle heartbeat yet, autopilot unknown")
+        state = self._vehicle
+        key = name.strip().lower()
+        if key == "land":
+            resolved = land_mode_name(state.autopilot, self._mav_type)
+        elif key == "hold":
+            resolved = hold_mode_name(state.autopilot, self._mav_type)
+        else:
+            resolved = resolve_mode_name(name, state.autopilot)
+        mode_params(resolved, state.autopilot, self._mav_type)  # raises with the list
+        return resolved
 
     def mode_names(self) -> list[str]:
         """The mode names this vehicle's autopilot and type accept ([] before a heartbeat)."""
@@ -691,6 +944,11 @@ class MavlinkLink:
             self._target[0], self._target[1], command, confirmation, *params
         )
         return self._send_other(msg)
+
+    @property
+    def epoch(self) -> int:
+        """The vehicle's epoch (VehicleState.epoch): 0 before any vehicle."""
+        return self._epoch
 
     # ------------------------------------------------------------------ snapshots
     def vehicle(self) -> VehicleState:

@@ -38,9 +38,30 @@ _STATUSTEXT_PREFIX = re.compile(
 )
 
 
+PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK: set in the health bits when ready
+# Messages whose time_boot_ms a vehicle restarts from zero when it reboots (SYS_STATUS has none).
+BOOT_TIME_MESSAGES = frozenset(
+    {"ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "SYSTEM_TIME", "ATTITUDE_QUATERNION"}
+)
+REBOOT_STEP_MS = 250  # time_boot_ms this far backwards (same message type) is a restart
+
+
 def is_vehicle_heartbeat(msg: Any) -> bool:
-    """False for another GCS, a gimbal, a companion computer: they are not what we fly."""
-    return msg.type not in NOT_VEHICLES and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID
+    """False for another GCS, a gimbal, a companion computer, and for system id 0 (the
+    broadcast address, never a vehicle): they are not what we fly."""
+    return (
+        msg.get_srcSystem() != 0
+        and msg.type not in NOT_VEHICLES
+        and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID
+    )
+
+
+def boot_time_ms(msg: Any) -> int | None:
+    """The vehicle's time since boot carried by this message, None for messages without one."""
+    if msg.get_type() not in BOOT_TIME_MESSAGES:
+        return None
+    value = getattr(msg, "time_boot_ms", None)
+    return None if value is None else int(value)
 
 
 def heartbeat_changes(msg: Any, now: int) -> dict[str, Any]:
@@ -104,7 +125,15 @@ def _vfr_hud(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
 def _sys_status(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
     voltage = None if msg.voltage_battery in (0, 65535) else msg.voltage_battery / 1000.0
     remaining = None if msg.battery_remaining < 0 else int(msg.battery_remaining)
-    return {"battery_voltage": voltage, "battery_remaining": remaining}
+    health = int(msg.onboard_control_sensors_health)
+    declared = int(msg.onboard_control_sensors_present) | int(msg.onboard_control_sensors_enabled)
+    if health & PREARM_CHECK:
+        prearm: bool | None = True
+    elif declared & PREARM_CHECK or state.autopilot in ("px4", "ardupilot"):
+        prearm = False  # PX4 and ArduPilot report readiness in this bit (PX4 not in "present")
+    else:
+        prearm = None  # a vehicle that does not report it: nothing to wait for
+    return {"battery_voltage": voltage, "battery_remaining": remaining, "prearm_ok": prearm}
 
 
 def _highres_imu(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
@@ -219,6 +248,33 @@ def resolve_mode_name(name: str, autopilot: str) -> str:
             f"no manual-throttle mode known for autopilot {autopilot!r}: give a mode name"
         )
     return mode
+
+
+def land_mode_name(autopilot: str, mav_type: int) -> str:
+    """The autopilot's own land mode: PX4 AUTO.LAND, ArduPilot LAND (QLAND on a plane)."""
+    if autopilot == "px4":
+        return "AUTO.LAND"
+    names = mode_names(autopilot, mav_type)
+    for name in ("LAND", "QLAND"):
+        if name in names:
+            return name
+    raise LinkError(
+        f"no land mode known for autopilot {autopilot!r}: use one of {', '.join(names) or '-'}"
+    )
+
+
+def hold_mode_name(autopilot: str, mav_type: int) -> str:
+    """The autopilot's own hold-position mode: PX4 AUTO.LOITER, ArduPilot BRAKE (Copter: stops
+    at once) or LOITER where there is no BRAKE."""
+    if autopilot == "px4":
+        return "AUTO.LOITER"
+    names = mode_names(autopilot, mav_type)
+    for name in ("BRAKE", "LOITER"):
+        if name in names:
+            return name
+    raise LinkError(
+        f"no hold mode known for autopilot {autopilot!r}: use one of {', '.join(names) or '-'}"
+    )
 
 
 def px4_mode_names() -> list[str]:
