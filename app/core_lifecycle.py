@@ -5,6 +5,14 @@ and apply a new connection from the Connections tab.
 `CoreLifecycle` owns the running `CockpitCore` and its input thread; `MainWindow.core` reads it.
 It decides nothing about safety: the core's authority does. GUI thread only; never on the
 control path (starting a core is the operator's request, not a frame).
+
+A new connection is made before the old one is broken: Apply and reconnect starts the new core
+while the running one keeps flying, and only swaps when the new one is up; when the new one
+needs what the old one holds (the same MAVLink endpoint or motion port) and could not start
+beside it, the old one is stopped first and comes back if the new one fails. While the vehicle
+is armed, Apply and reconnect is refused (and so are Look again and the demo button on a real
+link): restarting the link in the air is never one click. The demo pilot engages and arms by
+itself only against the built-in vehicle (or with an explicit `--fly`), never on a real link.
 """
 
 from __future__ import annotations
@@ -31,6 +39,17 @@ DEMO_MODE_TEXT = (
     "demo pilot: asking the vehicle for its manual-throttle mode (PX4 STABILIZED / ArduPilot "
     "STABILIZE); choose another under Connections → Mode at connect"
 )
+FLY_DEMO_TEXT = "Fly the demo pilot"
+STOP_DEMO_TEXT = "Stop the demo pilot"
+DEMO_FLYING_TEXT = (
+    "The demo pilot is flying the built-in simulated vehicle: it engages and arms by itself. "
+    f"{STOP_DEMO_TEXT} (Devices) ends it."
+)
+DEMO_REAL_LINK_TEXT = (
+    "The demo pilot's sticks go to a real vehicle link: it never engages or arms by itself "
+    "there — Engage and Arm by hand, or clear the MAVLink connection for the built-in vehicle."
+)
+ARMED_REFUSAL = "the vehicle is armed — land and disarm first (the running link stays up)"
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,6 +64,9 @@ class StartOptions:
     motion_config: str | None = None  # overrides the remembered motion config for this run only
     # No device found and the built-in vehicle in use: fly the demo pilot instead (bare start).
     demo_fallback: bool = False
+    # `--fly` given on the command line: the operator asked for automation on a real link too.
+    # `fly` alone (implied by --demo, the demo button) automates the built-in vehicle only.
+    fly_explicit: bool = False
 
 
 def connection_error(url: str) -> str:
@@ -82,6 +104,8 @@ class CoreLifecycle:
         self.startup_error = ""
         self.motion_note = NO_MOTION_TEXT
         self.started_at = 0.0
+        self.running_settings: GuiSettings = window.settings  # what the running core was built from
+        self.demo_flying = False  # the demo pilot automates the built-in vehicle now
 
     # ------------------------------------------------------------------ start / stop
     def start(self) -> bool:
@@ -89,10 +113,15 @@ class CoreLifecycle:
         no modal dialog) when it could not start. A part that fails is left out and said so in
         the window, the rest flies: a bad motion output → no motion platform; devices that
         cannot be opened → no sources (the vehicle link and the demo button still work)."""
+        self.stop()
+        return self._bring_up(keep_old=False)
+
+    def config(self) -> tuple[Any, bool, bool]:
+        """(CoreConfig from the window's settings and options, demo mode asked, automation on).
+        Consumes the one-shot `fly`."""
         from app.core.engine import CoreConfig
 
         w = self.w
-        self.stop()
         s = w.settings
         o = w.options
         mavlink = o.mavlink if o.mavlink is not None else s.mavlink
@@ -105,6 +134,9 @@ class CoreLifecycle:
             from app.core.link import MANUAL_THROTTLE
 
             mode = MANUAL_THROTTLE
+        # The automation (engage once neutral, arm once) for the built-in vehicle, or on a real
+        # link only when the operator gave --fly: a demo never arms a real vehicle by itself.
+        fly = self.fly and (not mavlink or o.fly_explicit)
         config = CoreConfig(
             sources=list(self.sources),
             mavlink=mavlink or None,
@@ -118,13 +150,31 @@ class CoreLifecycle:
             log_dir=o.log_dir,
             motion_out=motion_out or None,
             motion_config=motion_config,
-            auto_engage=self.fly,
-            auto_arm=self.fly,
+            auto_engage=fly,
+            auto_arm=fly,
         )
         # --fly / the demo button: one-shot, for this core only (the authority arms once, on
         # its first engage). A later reconnect or rescan does not fly by itself again.
         self.fly = False
+        return config, demo_mode, fly
+
+    def _bring_up(self, *, keep_old: bool) -> bool:
+        """Start a core from the settings. `keep_old`: the running core keeps flying until the
+        new one is up (then it is stopped); when nothing could start beside it and the new
+        configuration shares the old one's endpoints, the old one is stopped and it is tried
+        once more. False: no new core (the old one, if kept, still runs)."""
+        w = self.w
+        config, demo_mode, fly = self.config()
+        old_config = getattr(self.core, "config", None)
         core, ran, failures = self._start_first_that_works(config)
+        if core is None and keep_old and self.core is not None and _shares(old_config, config):
+            self.stop()
+            core, ran, failures = self._start_first_that_works(config)
+        if core is None and keep_old and self.core is not None:
+            self.startup_error = " ".join(dict.fromkeys(str(exc) for _cfg, exc in failures))
+            return False
+        self.stop()
+        motion_out = config.motion_out or ""
         errors = list(dict.fromkeys(str(exc) for _cfg, exc in failures))
         self.startup_error = " ".join(errors)
         # The motion output's own error: one that only attempts with the motion output raised.
@@ -155,7 +205,14 @@ class CoreLifecycle:
         if dropped:
             self.startup_error += f" Flying {' and '.join(dropped)}."
         self.core = core
+        self.running_settings = w.settings
         self.started_at = time.monotonic()
+        self.demo_flying = fly and "demo" in self.sources and config.mavlink is None
+        if "demo" in self.sources and config.mavlink is not None and not fly:
+            self.startup_error = f"{self.startup_error} {DEMO_REAL_LINK_TEXT}".strip()
+        elif self.demo_flying:
+            self.startup_error = f"{self.startup_error} {DEMO_FLYING_TEXT}".strip()
+        w.show_demo_state(self.demo_flying)
         w.show_startup_error(self.startup_error)
         w.show_profile_problems(core.profiles.problems)
         w.show_motion_page(core.snapshot().motion is not None)
@@ -174,6 +231,11 @@ class CoreLifecycle:
         if not core.snapshot().devices:
             self._no_devices(core, config)
         return True
+
+    def stop_demo(self) -> None:
+        """Stop the demo pilot flying the built-in vehicle: back to the remembered devices (the
+        built-in vehicle restarts on the ground with the new core)."""
+        self.rescan()
 
     def _start_first_that_works(self, config: Any) -> tuple[Any | None, Any, list[tuple]]:
         """Start `config`; on a CoreError try it without the motion output, then without the
@@ -212,8 +274,9 @@ class CoreLifecycle:
         if w.options.demo_fallback and config.mavlink is None and "demo" not in self.sources:
             self.fly_demo()
             w.show_startup_error(
-                f"{reason} Flying the demo pilot against the built-in vehicle; plug a device "
-                "in and press Look again."
+                f"{reason} The demo pilot is flying the built-in simulated vehicle (it engages "
+                f"and arms by itself); plug a device in and press Look again, or "
+                f"{STOP_DEMO_TEXT}."
             )
 
     def stop(self) -> None:
@@ -236,22 +299,71 @@ class CoreLifecycle:
         return bool(running) or time.monotonic() - self.started_at < grace_s
 
     # ------------------------------------------------------------------ operator requests
+    def vehicle_armed(self) -> bool:
+        """The running core's vehicle is armed as its last heartbeat said (a stale "armed"
+        counts: the vehicle may still be flying)."""
+        core = self.core
+        if core is None:
+            return False
+        try:
+            return bool(core.snapshot().vehicle.armed)
+        except Exception:  # a core torn down meanwhile has no vehicle to fly
+            return False
+
+    def restart_refusal(self, what: str, *, builtin_ok: bool) -> str:
+        """Why restarting the core now is refused ("" = it may): while the vehicle is armed.
+        `builtin_ok`: the built-in vehicle may be restarted armed (it restarts on the ground;
+        nothing real flies)."""
+        if not self.vehicle_armed():
+            return ""
+        if builtin_ok and not getattr(getattr(self.core, "config", None), "mavlink", None):
+            return ""
+        return f"{what} refused: {ARMED_REFUSAL}"
+
+    def _refuse(self, refusal: str) -> None:
+        self.w.statusBar().showMessage(refusal, STATUS_MESSAGE_MS)
+
     def fly_demo(self) -> None:
-        """The demo pilot with the built-in vehicle; engages and arms by itself once neutral."""
+        """The demo pilot: engages and arms by itself once neutral against the built-in vehicle
+        (on a real link it only streams its sticks: never armed by itself)."""
+        refusal = self.restart_refusal("the demo pilot", builtin_ok=True)
+        if refusal:
+            self._refuse(refusal)
+            return
         self.sources = ("demo",)
         self.fly = True
         self.start()
 
+    def toggle_demo(self) -> None:
+        """The Devices panel's demo button: fly it, or stop it while it flies."""
+        if self.demo_flying:
+            self.stop_demo()
+        else:
+            self.fly_demo()
+
     def rescan(self) -> None:
+        refusal = self.restart_refusal("Look again", builtin_ok=True)
+        if refusal:
+            self._refuse(refusal)
+            return
         self.sources = tuple(self.w.settings.sources) or ("evdev",)
         self.fly = False  # --fly and the demo's automatic engage never carry over to devices
         self.start()
 
     def apply_connection(self, settings: GuiSettings) -> None:
         """Connect with the new settings; they are saved only once the new connection came
-        up. A bad URL is refused before the running connection is touched; a connection that
-        fails to start brings the previous one back, and the reason is shown."""
+        up. Refused while the vehicle is armed. A bad URL is refused before the running
+        connection is touched (the field shows the running one again); the new connection is
+        started while the old one keeps running and replaces it only once it is up; one that
+        fails leaves the old one running (or, when they share an endpoint, brings it back),
+        and the reason is shown."""
         w = self.w
+        refusal = self.restart_refusal("Apply and reconnect", builtin_ok=False)
+        if refusal:
+            w.connections.set_status(f"not applied: {refusal}")
+            w.connections.show_running(self.running_settings)
+            self._refuse(refusal)
+            return
         # The signing key: none with the built-in vehicle (it does not sign), and one that reads.
         key_errors = [p for p in settings.problems() if p.startswith("signing_key_file")]
         url_error = (
@@ -261,19 +373,26 @@ class CoreLifecycle:
         )
         if url_error:
             w.connections.set_status(f"not applied: {url_error}")
+            w.connections.show_running(self.running_settings, url_only=True)
             w.statusBar().showMessage(f"connection not applied: {url_error}", STATUS_MESSAGE_MS)
             return
         previous = (w.settings, w.options)
+        had_core = self.core is not None
         w.settings = settings
         w.options = replace(w.options, mavlink=None, motion_out=None, motion_config=None)
-        if not self.start() or self.core is None:
+        if not self._bring_up(keep_old=True) or self.core is None:
             error = self.startup_error or w.startup_label.text()
             w.settings, w.options = previous
-            restored = self.start()
-            back = "; back on the previous connection" if restored else ""
-            w.connections.set_status(f"not applied, not saved: {error}{back}")
-            if restored:
-                w.show_startup_error(f"New connection failed: {error}{back}.")
+            if self.core is not None:
+                kept = "; the running connection was kept"
+            elif had_core:
+                kept = "; back on the previous connection" if self.start() else ""
+            else:
+                kept = ""
+            w.connections.set_status(f"not applied, not saved: {error}{kept}")
+            w.connections.show_running(self.running_settings, url_only=True)
+            if kept and self.core is not None:
+                w.show_startup_error(f"New connection failed: {error}{kept}.")
             return
         w.save_settings()
         status = f"connected: {self.core.link_url or 'built-in vehicle'} (saved)"
@@ -282,3 +401,13 @@ class CoreLifecycle:
         if self.startup_error:
             status += f". {self.startup_error}"
         w.connections.set_status(status)
+
+
+def _shares(old: Any, new: Any) -> bool:
+    """The new configuration needs an endpoint the old core holds (the same MAVLink URL or
+    motion output): it may fail only because the old one is still running."""
+    if old is None:
+        return False
+    same_link = bool(old.mavlink) and old.mavlink == new.mavlink
+    same_motion = bool(old.motion_out) and old.motion_out == new.motion_out
+    return same_link or same_motion

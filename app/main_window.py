@@ -58,6 +58,8 @@ from app.widgets.state_banner import (
     DISENGAGE_SHORTCUT,
     ENGAGE_SHORTCUT,
     ESTOP_SHORTCUT,
+    HOLD_SHORTCUT,
+    LAND_SHORTCUT,
     StateBanner,
 )
 from app.widgets.stick_view import StickView
@@ -157,6 +159,10 @@ class MainWindow(QMainWindow):
         self.alarm_wiring = WindowAlarm(self, alarm_player)
         self.alarm = self.alarm_wiring.controller  # tests and the refresh read them
         self.alarm_status = self.alarm_wiring.status
+        # The vehicle flown, named by its system id, always in the status bar's corner.
+        self.vehicle_status = QLabel("no vehicle")
+        self.vehicle_status.setObjectName("vehicleStatus")
+        self.statusBar().addPermanentWidget(self.vehicle_status)
 
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)
@@ -172,6 +178,8 @@ class MainWindow(QMainWindow):
         self.banner.disarm_requested.connect(lambda: self._command("disarm"))
         self.banner.reset_estop_requested.connect(lambda: self._command("reset_estop"))
         self.banner.estop_requested.connect(self.estop)
+        self.banner.land_requested.connect(lambda: self._command("land"))
+        self.banner.hold_requested.connect(lambda: self._command("hold"))
 
         self.startup_label = QLabel()
         self.startup_label.setObjectName("startupError")
@@ -179,7 +187,7 @@ class MainWindow(QMainWindow):
         self.startup_label.hide()
 
         self.devices = DevicesPanel()
-        self.devices.demo_requested.connect(self.fly_demo)
+        self.devices.demo_requested.connect(lambda: self.lifecycle.toggle_demo())
         self.devices.calibrate_requested.connect(self.open_calibration)
         self.devices.rescan_button.clicked.connect(self.rescan)
 
@@ -202,6 +210,7 @@ class MainWindow(QMainWindow):
         self.plot.axis_changed.connect(self._plot_axis_changed)
 
         self.vehicle = VehiclePanel()
+        self.vehicle.vehicle_chosen.connect(self.choose_vehicle)
         self.link = LinkPanel()
 
         self.connections = ConnectionsPanel(self.settings)
@@ -285,11 +294,17 @@ class MainWindow(QMainWindow):
         self.disarm_action = window_shortcut(
             self, "Disarm", DISARM_SHORTCUT, lambda: self._command("disarm")
         )
+        self.land_action = window_shortcut(
+            self, "Land (autopilot)", LAND_SHORTCUT, lambda: self._command("land")
+        )
+        self.hold_action = window_shortcut(
+            self, "Hold position (autopilot)", HOLD_SHORTCUT, lambda: self._command("hold")
+        )
         # Arming by key is a hold, like the button: F7 down starts the fill, up cancels it.
         self.arm_key = KeyHold(
             self,
             ARM_SHORTCUT,
-            self.banner.arm_button.begin_hold,
+            self._arm_key_down,
             self.banner.arm_button.cancel_hold,
         )
         self.mute_action = QAction("Mute alarm sound", self)
@@ -304,6 +319,8 @@ class MainWindow(QMainWindow):
             self.engage_action,
             self.disengage_action,
             self.disarm_action,
+            self.land_action,
+            self.hold_action,
             self.estop_action,
         ):
             cockpit.addAction(action)
@@ -629,11 +646,14 @@ class MainWindow(QMainWindow):
                 for part in (snap.safety_reason, control.estop_detail, control.next_step)
                 if part
             )
-        self.banner.set_state(state, reason, armed=snap.vehicle.armed)
+        self._show_state(state, reason, snap.vehicle)
         self.alarm_wiring.refresh(snap)
         if control is not None:
             self._show_control(control)
         self.vehicle.set_vehicle(snap.vehicle)
+        # In flight a tuning change is refused or staged (a stale "armed" still counts).
+        self.tuning.set_armed(snap.vehicle.armed)
+        self._show_vehicle_status(snap.vehicle, control)
         self._refresh_mode_names(core, snap.vehicle)
         stats = snap.link
         if stats is not None:
@@ -688,18 +708,85 @@ class MainWindow(QMainWindow):
         can_engage = control.engage_allowed and control.state.value == "DISENGAGED"
         if banner.engage_button.isEnabled() != can_engage:
             banner.engage_button.setEnabled(can_engage)
-        if banner.arm_button.isEnabled() != control.arm_allowed:
-            banner.arm_button.setEnabled(control.arm_allowed)
-        key = (control.engage_blocker, control.arm_blocker)
+        # Arm: the button, F7 and the mapped buttons follow the authority's one rule.
+        banner.set_arm_status(
+            control.arm_allowed, control.arm_blocker, getattr(control, "arm_pending", "")
+        )
+        key = control.engage_blocker
         if key != self._control_key:
             self._control_key = key
             banner.engage_button.setToolTip(control.engage_blocker or "Engage (neutral check)")
-            banner.arm_button.setToolTip(control.arm_blocker or "Arm the vehicle")
         if self._estop_pending_note and control.estop_detail.startswith(
             ("vehicle disarmed", "link lost")
         ):
             self._estop_pending_note = False
             self.statusBar().showMessage(f"E-STOP: {control.estop_detail}", STATUS_MESSAGE_MS)
+
+    def _show_state(self, state: str, reason: str, vehicle: Any) -> None:
+        """The banner's two facts: the authority's state and the vehicle's armed state from its
+        heartbeat ("ENGAGED · ARMED"); a stale heartbeat says how old it is."""
+        note = ""
+        now_ns = time.monotonic_ns()
+        if not vehicle.fresh("armed", now_ns):
+            age = vehicle.age_s("armed", now_ns)
+            note = "no heartbeat heard yet" if age is None else f"last heard {age:.0f} s ago"
+        self.banner.set_state(state, reason, armed=vehicle.armed, armed_note=note)
+
+    def _show_vehicle_status(self, vehicle: Any, control: Any) -> None:
+        text = getattr(control, "vehicle_text", "") if control is not None else ""
+        if not text:
+            text = (
+                f"system {vehicle.system_id} ({vehicle.autopilot})"
+                if vehicle.system_id
+                else "no vehicle heard"
+            )
+        others = getattr(control, "other_vehicles", 0) if control is not None else 0
+        if others:
+            text += f"; {others} other vehicle{'s' if others > 1 else ''} heard, not flown"
+        text = f"vehicle: {text}"
+        if self.vehicle_status.text() != text:
+            self.vehicle_status.setText(text)
+
+    def choose_vehicle(self, system_id: int | None) -> None:
+        """The vehicle choice: ask the core to fly this system id (None: the first autopilot
+        heard). The authority refuses it while engaged; its answer is shown."""
+        core = self.core
+        if core is None:
+            self.statusBar().showMessage("vehicle choice: NO CONTROL CORE", STATUS_MESSAGE_MS)
+            return
+        result = core.select_vehicle(system_id)
+        text = getattr(result, "reason", "") or str(result)
+        what = "first vehicle heard" if system_id is None else f"system {system_id}"
+        refused = getattr(result, "status", "") == "refused"
+        self.statusBar().showMessage(
+            f"vehicle {what}: {'refused: ' if refused else ''}{text}", STATUS_MESSAGE_MS
+        )
+
+    def _arm_key_down(self) -> None:
+        """F7 pressed: the hold starts when the authority allows arming; otherwise say why."""
+        button = self.banner.arm_button
+        if not button.isEnabled():
+            self.statusBar().showMessage(f"arm not possible: {button.toolTip()}", STATUS_MESSAGE_MS)
+            return
+        button.begin_hold()
+
+    def show_demo_state(self, flying: bool) -> None:
+        """The Devices panel's demo button says what a press does: fly it, or stop it."""
+        from app.core_lifecycle import FLY_DEMO_TEXT, STOP_DEMO_TEXT
+
+        button = self.devices.demo_button
+        # While it flies, Stop is Look again (back to the devices): one button, not two.
+        self.devices.rescan_button.setVisible(not flying)
+        text = STOP_DEMO_TEXT if flying else FLY_DEMO_TEXT
+        if button.text() != text:
+            button.setText(text)
+            button.setToolTip(
+                "Stop the demo pilot and go back to your devices (the built-in vehicle restarts "
+                "on the ground)"
+                if flying
+                else "Fly the scripted demo pilot (against the built-in vehicle it engages and "
+                "arms by itself; on a real link it never does)"
+            )
 
     def _show_no_core(self, core: Any) -> None:
         """No core, or a dead one: say so, blank every readout, disable what needs a core."""
@@ -712,7 +799,8 @@ class MainWindow(QMainWindow):
             # Its input loop is gone but its link may still repeat the last sticks: stop them.
             core.safety.disengage("input loop stopped")
         self.banner.set_state(NO_CORE_STATE, f"No stick commands are sent: {why}", armed=None)
-        for button in (self.banner.arm_button, self.banner.disarm_button):
+        self.banner.set_arm_status(False, "no control core")
+        for button in (self.banner.disarm_button,):
             if button.isEnabled():
                 button.setEnabled(False)
         self._control_key = ()

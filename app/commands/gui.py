@@ -44,7 +44,8 @@ def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--demo",
         action="store_true",
-        help="fly the scripted demo pilot against the built-in simulated vehicle (implies --fly)",
+        help="fly the scripted demo pilot against the built-in simulated vehicle (implies --fly "
+        "there; with --mavlink it never engages or arms by itself)",
     )
     group.add_argument(
         "--fly",
@@ -182,6 +183,7 @@ def run_gui(args: argparse.Namespace) -> int:
     options = StartOptions(
         sources=sources,
         fly=fly,
+        fly_explicit=bool(args.fly),  # --fly: automation on a real link too (--demo alone: not)
         log_dir=args.log_dir,
         mavlink=args.mavlink,
         motion_out=args.motion_out,

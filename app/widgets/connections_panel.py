@@ -4,18 +4,21 @@ config file). Also the live flight-mode control: the names come from the link pa
 for the vehicle's autopilot (`set_mode_names`); "Set mode" emits `mode_requested` and the
 window shows the vehicle's answer (`set_mode_status`).
 
-Edits a copy of `GuiSettings` and emits it on Apply; the main window saves it (app/settings.py)
-and reconnects. An empty connection string means the built-in simulated vehicle; an empty motion
-output means no platform. Values are checked with `GuiSettings.problems()` before Apply is
-emitted. This panel never opens a connection, a port or a file itself (the Browse dialog only
-picks a name).
+Edits a copy of `GuiSettings` and emits it on Apply (the button, or Enter in any text field);
+the main window saves it (app/settings.py) and reconnects, or refuses it (while the vehicle is
+armed, a bad URL) and puts the running connection back in the field (`show_running`). Apply and
+its answer sit at the top, in a message area of fixed height: the error is seen without
+scrolling and never moves the form. An empty connection string means the built-in simulated
+vehicle; an empty motion output means no platform. Values are checked with
+`GuiSettings.problems()` before Apply is emitted. This panel never opens a connection, a port
+or a file itself (the Browse dialog only picks a name).
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 
-from PySide6.QtCore import Signal
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
     QComboBox,
     QDoubleSpinBox,
@@ -33,6 +36,9 @@ from PySide6.QtWidgets import (
 from app.core.link import MANUAL_THROTTLE
 from app.core.motion.sinks import SPEC_HELP
 from app.settings import PROTOCOLS, SEND_MODES, GuiSettings
+from app.widgets.value_label import MessageLabel
+
+STATUS_LINES = 3
 
 CONNECTION_HINT = (
     "Empty = built-in simulated vehicle. PX4 / ArduPilot SITL: udpin:127.0.0.1:14550, "
@@ -141,9 +147,15 @@ class ConnectionsPanel(QWidget):
         self.browse_button.setToolTip("Pick a motion configuration JSON file")
         self.browse_button.clicked.connect(self._browse_motion_config)
         self.apply_button = QPushButton("Apply and reconnect")
+        self.apply_button.setToolTip(
+            "Start the new connection beside the running one and switch when it is up (or "
+            "press Enter in a field); refused while the vehicle is armed"
+        )
         self.apply_button.clicked.connect(self._apply)
-        self.status = QLabel()
-        self.status.setWordWrap(True)
+        for field in (self.url, self.signing_key, self.motion_out, self.motion_config):
+            field.returnPressed.connect(self._apply)
+        self.status = MessageLabel(STATUS_LINES)
+        self.status.setObjectName("connectionStatus")
         form = QFormLayout()
         form.addRow("MAVLink", self.url)
         form.addRow("", _caption(CONNECTION_HINT))
@@ -165,8 +177,8 @@ class ConnectionsPanel(QWidget):
         config_row.addWidget(self.browse_button)
         form.addRow("Motion config", config_row)
         buttons = QHBoxLayout()
-        buttons.addStretch(1)
-        buttons.addWidget(self.apply_button)
+        buttons.addWidget(self.status, 1)
+        buttons.addWidget(self.apply_button, 0, Qt.AlignmentFlag.AlignTop)
         mode_box = QGroupBox("Flight mode now")
         mode_row = QHBoxLayout()
         mode_row.addWidget(self.flight_mode, 1)
@@ -175,10 +187,9 @@ class ConnectionsPanel(QWidget):
         mode_layout.addLayout(mode_row)
         mode_layout.addWidget(self.mode_status)
         layout = QVBoxLayout(self)
+        layout.addLayout(buttons)  # first: the answer to Apply is seen without scrolling
         layout.addWidget(mode_box)
         layout.addLayout(form)
-        layout.addLayout(buttons)
-        layout.addWidget(self.status)
         layout.addStretch(1)
         self._mode_changed(self.send_mode.currentText())
 
@@ -247,8 +258,30 @@ class ConnectionsPanel(QWidget):
             self.motion_config.setText(path)
 
     def set_status(self, text: str) -> None:
-        if self.status.text() != text:
-            self.status.setText(text)
+        self.status.set_message(text)
+        # The answer is where the eye is: scroll the tab back to it when it is out of view.
+        parent = self.parentWidget()
+        while parent is not None and not hasattr(parent, "ensureWidgetVisible"):
+            parent = parent.parentWidget()
+        if parent is not None:
+            parent.ensureWidgetVisible(self.status)
+
+    def show_running(self, settings: GuiSettings, *, url_only: bool = False) -> None:
+        """Put the running connection back in the form after a refusal (the URL field alone,
+        or every field), so the form never shows a connection that is not the one in use."""
+        self._settings = settings
+        self.url.setText(settings.mavlink)
+        if url_only:
+            return
+        self.protocol.setCurrentText(settings.protocol)
+        self.send_mode.setCurrentText(settings.send_mode)
+        self.rate_cap.setValue(settings.rate_cap_hz or 0.0)
+        self.keepalive.setValue(settings.keepalive_hz)
+        self.fixed.setValue(settings.fixed_hz)
+        self.signing_key.setText(settings.signing_key_file)
+        self.connect_mode.setCurrentText(settings.mode)
+        self.motion_out.setText(settings.motion_out)
+        self.motion_config.setText(settings.motion_config)
 
     def _apply(self) -> None:
         settings = self.edited_settings()

@@ -9,6 +9,13 @@ placed at (`calibrated_input` of the axis's raw value, its final output), so fil
 the marker trailing the curve. Validation is the profile parser's
 (`app.core.processing.profiles.parse_profile`), so the panel never accepts a setting the
 pipeline or a later load would refuse.
+
+In flight (`set_armed(True)`: the vehicle's heartbeat says armed) nothing changes a control at
+once: a change that can reverse, remove or re-assign it (invert, curve type, curve points —
+`app.core.processing.live_edit.classify`) is refused with the reason and the form goes back; a
+change of degree (dead zones, filter, expo) is staged — the curve shows it over the dashed curve
+in use — and reaches the pipeline only with "Apply change" ("Discard" drops it). Disarmed,
+every change is live as before.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.core.processing.live_edit import DEGREE, STRUCTURAL, classify
 from app.core.processing.pipeline import calibrated_input, static_response
 from app.core.processing.profiles import (
     CURVE_TYPES,
@@ -115,6 +123,12 @@ TIPS = {
         "e.g. 0,0 0.5,0.3 1,1. Only with the points curve."
     ),
     "invert": "Reverse the axis: for a lever or pedal that reads backwards.",
+    "apply": (
+        "While the vehicle is armed a change of degree (dead zone, filter, expo) waits here: "
+        "the solid curve is the change, the dashed one the curve in use. Apply puts it into "
+        "the pipeline at once."
+    ),
+    "discard": "Drop the staged change: the form shows the settings in use again.",
     "save": (
         "Write this device's profile into your user profile dir; it is used from then on for "
         "this device (a shipped profile of the same name is overridden)."
@@ -176,6 +190,9 @@ class TuningPanel(QWidget):
         self._loading = False
         self._marker_at: tuple[float, float] | None = None
         self._editable = False
+        self._armed = False
+        # (device id, axis code) → the staged AxisConfig (applied only with Apply, in flight)
+        self._staged: dict[tuple[str, int], AxisConfig] = {}
 
         self.device = QComboBox()
         self.axis = QComboBox()
@@ -209,6 +226,15 @@ class TuningPanel(QWidget):
 
         self.save_button = QPushButton("Save profile")
         self.save_button.clicked.connect(self.save)
+        self.apply_button = QPushButton("Apply change")
+        self.apply_button.setObjectName("tuningApply")
+        self.apply_button.setToolTip(TIPS["apply"])
+        self.apply_button.clicked.connect(self.apply_staged)
+        self.apply_button.setEnabled(False)
+        self.discard_button = QPushButton("Discard")
+        self.discard_button.setToolTip(TIPS["discard"])
+        self.discard_button.clicked.connect(self.discard_staged)
+        self.discard_button.setEnabled(False)
         # Reserved height: "saved …" or an error never moves the form.
         self.message = MessageLabel(MESSAGE_LINES)
         self.message.setObjectName("tuningMessage")
@@ -226,6 +252,10 @@ class TuningPanel(QWidget):
         self.plot.setMinimumWidth(180)
         self.identity_curve = self.plot.plot(
             pen=pg.mkPen(theme.GRID, width=1, style=Qt.PenStyle.DashLine)
+        )
+        # The curve in use, dashed, under a staged change (empty when nothing is staged).
+        self.before_curve = self.plot.plot(
+            pen=pg.mkPen(theme.RAW, width=2, style=Qt.PenStyle.DashLine)
         )
         self.curve = self.plot.plot(pen=pg.mkPen(theme.FILTERED, width=2.5))
         view = self.plot.getPlotItem().getViewBox()
@@ -272,7 +302,11 @@ class TuningPanel(QWidget):
         # the reserved message lines cost the plot a little height, not the window.
         right = QVBoxLayout()
         right.addWidget(self.plot, 1)
-        right.addWidget(self.save_button)
+        actions = QHBoxLayout()
+        actions.addWidget(self.apply_button)
+        actions.addWidget(self.discard_button)
+        actions.addWidget(self.save_button)
+        right.addLayout(actions)
         right.addWidget(self.message)
         layout = QHBoxLayout(self)
         layout.addLayout(left, 1)
@@ -294,6 +328,8 @@ class TuningPanel(QWidget):
             store.add_listener(self._profile_saved)
         self._profiles.clear()
         self._infos.clear()
+        self._staged.clear()
+        self._show_staged_buttons()
         self._device_ids = ()
         self._loading = True
         self.device.clear()
@@ -405,7 +441,7 @@ class TuningPanel(QWidget):
         self._loading = False
         self._show_filter_fields(cfg.filter.type, cfg.curve.type)
         self._draw_curve(cfg)
-        self.set_message("")
+        self.set_message(self._staged_text())
 
     def _set_enabled(self, enabled: bool) -> None:
         self._editable = enabled
@@ -480,21 +516,126 @@ class TuningPanel(QWidget):
         except ProfileError as exc:
             self.set_message("\n".join(exc.problems))
             return
+        running = self.running_config(device_id, code)
+        if self._armed and running is not None:
+            edit = classify(running, cfg)
+            if edit.kind == STRUCTURAL:
+                # Refused: the form goes back to what it was (in use, or staged).
+                self._axis_chosen()
+                self.set_message(
+                    f"Refused while the vehicle is armed: {edit.words} can reverse, remove or "
+                    "re-assign this control in flight. Land and disarm first."
+                )
+                return
+            self._profiles[device_id] = candidate
+            if edit.kind == DEGREE:
+                self._staged[(device_id, code)] = cfg
+            else:
+                self._staged.pop((device_id, code), None)  # back to what is in use
+            self._show_staged_buttons()
+            self._draw_curve(cfg)
+            self.set_message(self._staged_text())
+            return
         self._profiles[device_id] = candidate
+        self._staged.pop((device_id, code), None)
+        self._show_staged_buttons()
         self.set_message("")
         self._draw_curve(cfg)
         self.config_changed.emit(device_id, code, cfg)
+
+    # ------------------------------------------------------------------ in flight
+    def set_armed(self, armed: bool) -> None:
+        """The vehicle's armed state (its heartbeat; a stale "armed" counts as armed): armed,
+        changes are refused or staged; disarmed, live. Staged changes wait for Apply either way."""
+        if armed == self._armed:
+            return
+        self._armed = armed
+        if self.device_id() is not None:
+            self.set_message(self._staged_text())
+
+    def armed(self) -> bool:
+        return self._armed
+
+    def running_config(self, device_id: str | None, code: int | None) -> AxisConfig | None:
+        """The axis's settings the pipeline runs with now (None without a core or axis)."""
+        if device_id is None or code is None or self._core is None:
+            return None
+        profile = self._core.pipeline.profile(device_id)
+        return None if profile is None else profile.axis(code)
+
+    def staged(self) -> dict[tuple[str, int], AxisConfig]:
+        return dict(self._staged)
+
+    def _staged_text(self) -> str:
+        key = (self.device_id(), self.axis_code())
+        cfg = self._staged.get(key) if None not in key else None
+        running = self.running_config(*key) if cfg is not None else None
+        if cfg is None or running is None:
+            return (
+                "Armed: a change of degree waits for Apply; invert and curve type are refused."
+                if self._armed
+                else ""
+            )
+        return (
+            f"Staged: {classify(running, cfg).words}. Apply change puts it into the pipeline "
+            "(dashed: the curve in use)."
+        )
+
+    def _show_staged_buttons(self) -> None:
+        pending = bool(self._staged)
+        self.apply_button.setEnabled(pending)
+        self.discard_button.setEnabled(pending)
+
+    def apply_staged(self) -> None:
+        """Put every staged change into the pipeline now (refused if one became structural)."""
+        applied = []
+        for (device_id, code), cfg in list(self._staged.items()):
+            running = self.running_config(device_id, code)
+            if running is not None and self._armed and classify(running, cfg).kind == STRUCTURAL:
+                continue
+            del self._staged[(device_id, code)]
+            applied.append(classify(running, cfg).words if running is not None else "change")
+            self.config_changed.emit(device_id, code, cfg)
+        self._show_staged_buttons()
+        cfg = self.current_config()
+        if cfg is not None:
+            self._draw_curve(cfg)
+        self.set_message(f"Applied: {'; '.join(applied)}." if applied else "")
+
+    def discard_staged(self) -> None:
+        """Drop the staged changes: the form shows the settings in use again."""
+        for device_id, code in list(self._staged):
+            running = self.running_config(device_id, code)
+            profile = self._profiles.get(device_id)
+            if running is not None and profile is not None:
+                self._profiles[device_id] = profile.with_axis(code, running)
+        self._staged.clear()
+        self._show_staged_buttons()
+        self._axis_chosen()
 
     def _draw_curve(self, cfg: AxisConfig) -> None:
         lo = 0.0 if cfg.one_sided else -1.0
         xs = np.linspace(lo, 1.0, CURVE_SAMPLES)
         self.identity_curve.setData(xs, xs)
         self.curve.setData(xs, response_curve(cfg, xs))
+        key = (self.device_id(), self.axis_code())
+        running = self.running_config(*key) if key in self._staged else None
+        if running is not None:
+            self.before_curve.setData(xs, response_curve(running, xs))
+        else:
+            self.before_curve.setData([], [])
         self.plot.setXRange(lo, 1.0, padding=0.02)
         self.plot.setYRange(lo, 1.0, padding=0.02)
 
     def curve_data(self) -> tuple[np.ndarray, np.ndarray]:
         x, y = self.curve.getData()
+        return (np.asarray(x), np.asarray(y))
+
+    def before_curve_data(self) -> tuple[np.ndarray, np.ndarray]:
+        """The dashed curve in use under a staged change (empty when nothing is staged)."""
+        x, y = self.before_curve.getData()
+        if x is None:
+            return (np.array([]), np.array([]))
         return (np.asarray(x), np.asarray(y))
 
     # ------------------------------------------------------------------ refresh and save

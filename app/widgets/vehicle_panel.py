@@ -1,5 +1,12 @@
-"""What the vehicle says about itself: horizon, heading, altitude, speed, mode, armed, link,
-and the latest STATUSTEXT messages ("Arm: Gyros inconsistent" must reach the pilot).
+"""What the vehicle says about itself: which vehicle (system id, autopilot, type), horizon,
+heading, altitude, speed, mode, armed, link, battery, and the latest STATUSTEXT messages
+("Arm: Gyros inconsistent" must reach the pilot).
+
+Every value carries when it was last heard (`VehicleState.fresh` / `age_s`): a stale one is
+greyed (and crossed with "?"), and the line under the numbers says which and "last heard N s
+ago" — never an old altitude that looks live. The vehicle choice lists every vehicle heard on
+the link (system id, autopilot, type, armed); picking one emits `vehicle_chosen` (None = the
+first autopilot heard) and the window asks the core to fly that one.
 
 Takes a `VehicleState` snapshot; never talks to the link.
 """
@@ -8,33 +15,90 @@ from __future__ import annotations
 
 import math
 
-from PySide6.QtCore import Qt
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
     QBoxLayout,
+    QComboBox,
     QGridLayout,
+    QHBoxLayout,
     QLabel,
     QListWidget,
+    QSizePolicy,
     QVBoxLayout,
     QWidget,
 )
 
 from app.core.types import VehicleState
 from app.widgets.attitude_indicator import AttitudeIndicator
-from app.widgets.value_label import ValueLabel
+from app.widgets.value_label import MessageLabel, ValueLabel
 
 STATUSTEXT_LINES = 6
 _SEVERITY = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG")
+
+
+# Each shown value and the VehicleState field whose message carries it (for its freshness).
+SOURCE_FIELD = {
+    "heading": "heading_deg",
+    "altitude": "alt_m",
+    "speed": "groundspeed",
+    "climb": "climb",
+    "mode": "mode",
+    "armed": "armed",
+    "link": "link_up",
+    "battery": "battery_voltage",
+}
+AUTOMATIC = "first vehicle heard"
 
 
 def _set_text(label: ValueLabel, text: str) -> None:
     label.set_text(text)
 
 
+def mav_type_name(mav_type: int) -> str:
+    """MAV_TYPE number → "quadrotor", "fixed wing" (the number when unknown)."""
+    from pymavlink.dialects.v20 import common
+
+    entry = common.enums["MAV_TYPE"].get(mav_type)
+    if entry is None:
+        return f"type {mav_type}"
+    return entry.name.removeprefix("MAV_TYPE_").replace("_", " ").lower()
+
+
+def vehicle_words(system_id: int, autopilot: str, mav_type: int, armed: bool) -> str:
+    """ "system 1 · px4 quadrotor · disarmed": how the vehicle choice names a vehicle."""
+    return (
+        f"system {system_id} · {autopilot} {mav_type_name(mav_type)} · "
+        f"{'ARMED' if armed else 'disarmed'}"
+    )
+
+
+def age_text(age_s: float | None) -> str:
+    return "never heard" if age_s is None else f"last heard {age_s:.0f} s ago"
+
+
 class VehiclePanel(QWidget):
     FIELDS = ("heading", "altitude", "speed", "climb", "mode", "armed", "link", "battery")
+    vehicle_chosen = Signal(object)  # int system id, or None for the first autopilot heard
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
+        self.identity = QLabel("no vehicle heard")
+        self.identity.setObjectName("vehicleIdentity")
+        self.identity.setToolTip("The vehicle flown: its system id, autopilot and type")
+        self.choice = QComboBox()
+        self.choice.setObjectName("vehicleChoice")
+        self.choice.setToolTip(
+            "Every vehicle heard on the link (system id, autopilot, type, armed). Picking one "
+            "flies that one (refused while engaged); the others are shown, never flown."
+        )
+        self.choice.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToContents)
+        self.choice.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Fixed)
+        self.choice.addItem(AUTOMATIC, None)
+        self.choice.activated.connect(self._chosen)
+        self._choice_key: tuple = ()
+        self.stale_label = MessageLabel(1)
+        self.stale_label.setObjectName("staleValues")
+        self._stale_key: tuple = ()
         self.horizon = AttitudeIndicator()
         self.values: dict[str, ValueLabel] = {}
         grid = QGridLayout()
@@ -59,9 +123,15 @@ class VehiclePanel(QWidget):
         self._top.setContentsMargins(0, 0, 0, 0)
         self._top.addWidget(self.horizon, 3)
         self._top.addLayout(grid)
+        choose = QHBoxLayout()
+        choose.setContentsMargins(0, 0, 0, 0)
+        choose.addWidget(self.identity)
+        choose.addWidget(self.choice, 1)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
+        layout.addLayout(choose)
         layout.addLayout(self._top, 3)
+        layout.addWidget(self.stale_label)
         layout.addWidget(self.statustext, 1)
 
     def set_compact(self, compact: bool) -> None:
@@ -77,8 +147,58 @@ class VehiclePanel(QWidget):
     def text_of(self, name: str) -> str:
         return self.values[name].text()
 
-    def set_vehicle(self, v: VehicleState) -> None:
-        self.horizon.set_attitude(v.roll, v.pitch, valid=v.t_attitude_ns > 0)
+    def chosen_system(self) -> int | None:
+        data = self.choice.currentData()
+        return None if data is None else int(data)
+
+    def _chosen(self, index: int) -> None:
+        data = self.choice.itemData(index)
+        self.vehicle_chosen.emit(None if data is None else int(data))
+
+    def _set_choice(self, v: VehicleState) -> None:
+        """The vehicles heard, rebuilt only when one appears, goes or changes its armed state;
+        the operator's pick stays selected."""
+        heard = tuple(
+            (h.system_id, h.autopilot, h.mav_type, h.armed) for h in getattr(v, "vehicles", ())
+        )
+        key = (heard, v.system_id if v.link_up else 0)
+        if key == self._choice_key:
+            return
+        self._choice_key = key
+        picked = self.choice.currentData()
+        self.choice.blockSignals(True)
+        self.choice.clear()
+        self.choice.addItem(AUTOMATIC, None)
+        for system_id, autopilot, mav_type, armed in heard:
+            flown = " (flown)" if v.link_up and system_id == v.system_id else ""
+            words = vehicle_words(system_id, autopilot, mav_type, armed)
+            self.choice.addItem(words + flown, system_id)
+        index = self.choice.findData(picked) if picked is not None else 0
+        self.choice.setCurrentIndex(max(0, index))
+        self.choice.blockSignals(False)
+
+    def _set_identity(self, v: VehicleState) -> None:
+        if v.system_id:
+            text = f"system {v.system_id}"
+            others = max(0, len(getattr(v, "vehicles", ())) - 1)
+            if others:
+                text += f" (+{others} heard)"
+        else:
+            text = "no vehicle"
+        if self.identity.text() != text:
+            self.identity.setText(text)
+
+    def set_vehicle(self, v: VehicleState, now_ns: int | None = None) -> None:
+        """Show `v`; `now_ns` (monotonic) decides what is stale (default: now)."""
+        import time
+
+        now = time.monotonic_ns() if now_ns is None else now_ns
+        self._set_identity(v)
+        self._set_choice(v)
+        attitude_fresh = v.fresh("roll", now)
+        self.horizon.set_attitude(
+            v.roll, v.pitch, valid=v.t_attitude_ns > 0 and (attitude_fresh or not v.t_heard)
+        )
         _set_text(self.values["heading"], f"{v.heading_deg % 360:03.0f}°")
         _set_text(self.values["altitude"], f"{v.alt_m:.1f} m")
         speed = v.groundspeed if v.groundspeed else math.hypot(v.vx, v.vy)
@@ -98,7 +218,41 @@ class VehiclePanel(QWidget):
         else:
             battery = f"{v.battery_voltage:.1f} V {v.battery_remaining}%"
         _set_text(self.values["battery"], battery)
+        self._show_freshness(v, now)
         self._set_statustext(v.statustext)
+
+    def _show_freshness(self, v: VehicleState, now_ns: int) -> None:
+        """Grey each value whose message is older than its freshness window; say which and how
+        old under the numbers. Values never heard keep "—" and are not listed."""
+        stale: list[tuple[str, float]] = []
+        for name, source in SOURCE_FIELD.items():
+            age = v.age_s(source, now_ns)
+            old = age is not None and not v.fresh(source, now_ns)
+            label = self.values[name]
+            if old:
+                stale.append((name, age))
+            if bool(label.property("stale")) != old:
+                label.setProperty("stale", old)
+                label.style().unpolish(label)
+                label.style().polish(label)
+            tip = f"{name}: {age_text(age)}" if old else ""
+            if label.toolTip() != tip:
+                label.setToolTip(tip)
+        # Whole seconds: the line changes once a second, not every frame.
+        key = tuple((name, int(age)) for name, age in stale)
+        if key == self._stale_key:
+            return
+        self._stale_key = key
+        if not stale:
+            self.stale_label.set_message("")
+            return
+        oldest = max(age for _name, age in stale)
+        names = ", ".join(name for name, _age in stale)
+        self.stale_label.set_message(f"stale: {names} — {age_text(oldest)}")
+
+    def stale_values(self) -> list[str]:
+        """The names of the values shown greyed (stale) now."""
+        return [name for name, label in self.values.items() if label.property("stale")]
 
     def _set_flag(self, name: str, text: str, level: str) -> None:
         label = self.values[name]

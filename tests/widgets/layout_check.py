@@ -1,22 +1,29 @@
 """Finds clipped text and overlapping widgets in a rendered window (for tests/widgets/
-test_window_sizes.py): every visible button, label, check box and tab must show its whole
-text, sibling widgets in a layout must not overlap, and a widget must lie inside its parent."""
+test_window_sizes.py): every visible button, label, check box, tab and combo box must show its
+whole text, every message area (`MessageLabel`) keeps its fixed height and shows its whole
+message, sibling widgets in a layout must not overlap, and a widget must lie inside its
+parent."""
 
 from __future__ import annotations
 
 from PySide6.QtCore import QRect, Qt
 from PySide6.QtWidgets import (
+    QAbstractItemView,
     QAbstractScrollArea,
     QCheckBox,
+    QComboBox,
     QLabel,
     QLayout,
     QPushButton,
     QScrollArea,
     QStyle,
     QStyleOptionButton,
+    QStyleOptionComboBox,
     QTabBar,
     QWidget,
 )
+
+from app.widgets.value_label import MessageLabel
 
 SLACK_PX = 1  # rounding between font metrics and layout
 
@@ -74,6 +81,8 @@ def text_problems(root: QWidget) -> list[str]:
             )
             if need > room + SLACK_PX:
                 problems.append(f"check box text cut: {_name(widget)} needs {need} px, has {room}")
+        elif isinstance(widget, MessageLabel):
+            continue  # message_problems: a fixed area, checked with its own rule
         elif isinstance(widget, QLabel) and widget.text():
             problems.extend(_label_problems(widget))
         elif isinstance(widget, QTabBar):
@@ -186,3 +195,59 @@ def _layout_widgets(layout) -> list[QWidget]:
 
 def _rect(r: QRect) -> str:
     return f"{r.width()}x{r.height()}+{r.x()}+{r.y()}"
+
+
+def _in_item_view(widget: QWidget) -> bool:
+    w = widget.parentWidget()
+    while w is not None:
+        if isinstance(w, QAbstractItemView):
+            return True
+        w = w.parentWidget()
+    return False
+
+
+def combo_problems(root: QWidget) -> list[str]:
+    """Every visible combo box shows its whole current text in its field — in scrolled pages
+    too (a page that does not scroll sideways cuts a combo for real); not inside item views."""
+    out = []
+    for combo in root.findChildren(QComboBox):
+        if not combo.isVisible() or _in_item_view(combo) or not combo.currentText():
+            continue
+        option = QStyleOptionComboBox()
+        combo.initStyleOption(option)
+        field = combo.style().subControlRect(
+            QStyle.ComplexControl.CC_ComboBox, option, QStyle.SubControl.SC_ComboBoxEditField, combo
+        )
+        edit = combo.lineEdit()
+        room = edit.contentsRect().width() - 4 if edit is not None else field.width()
+        need = combo.fontMetrics().horizontalAdvance(combo.currentText())
+        if need > room + SLACK_PX:
+            out.append(
+                f"combo text cut: {_name(combo)} {combo.currentText()!r} needs {need} px, "
+                f"has {room}"
+            )
+    return out
+
+
+def message_problems(root: QWidget) -> list[str]:
+    """A message area keeps its height whatever it says (so nothing around it moves) and
+    shows the whole message in it (a cut reason is a reason not read)."""
+    out = []
+    for label in root.findChildren(MessageLabel):
+        if not label.isVisible():
+            continue
+        if label.minimumHeight() != label.maximumHeight():
+            out.append(f"message area not of fixed height: {_name(label)}")
+        if label.height() != label.maximumHeight():
+            out.append(
+                f"message area squeezed: {_name(label)} {label.height()} px of "
+                f"{label.maximumHeight()}"
+            )
+        if label.text():
+            need = label.heightForWidth(label.width())
+            if need > label.height() + SLACK_PX:
+                out.append(
+                    f"message cut: {_name(label)} needs {need} px high, has {label.height()} "
+                    f"({label.reserved_lines()} lines)"
+                )
+    return out

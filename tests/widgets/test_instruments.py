@@ -203,7 +203,7 @@ def test_state_banner_shows_state_reason_and_shortcut(qtbot):
     assert banner.reason() == "pitch at +0.32, centre it"
     assert banner.engage_button.isEnabled() and not banner.disarm_button.isEnabled()
     banner.set_state("ESTOP", "e-stop from gui", armed=False)
-    assert banner.state_label.text() == "ESTOP"
+    assert banner.state() == "ESTOP" and banner.state_label.text() == "ESTOP · disarmed"
     assert not banner.engage_button.isEnabled() and banner.reset_button.isEnabled()
     assert not banner.arm_button.isEnabled()
     with qtbot.waitSignal(banner.estop_requested, timeout=1000):

@@ -10,7 +10,13 @@ from app.core.engine import free_udp_port
 from app.main_window import MainWindow, StartOptions
 from app.settings import GuiSettings
 from app.widgets.theme import apply_theme
-from tests.widgets.layout_check import overlap_problems, scroll_problems, text_problems
+from tests.widgets.layout_check import (
+    combo_problems,
+    message_problems,
+    overlap_problems,
+    scroll_problems,
+    text_problems,
+)
 
 SIZES = (
     (1024, 600),
@@ -82,7 +88,13 @@ def test_nothing_cut_or_overlapping(flying_window, qtbot, size):
         for index in range(tabs.count()):
             tabs.setCurrentIndex(index)
             QApplication.processEvents()
-            found = text_problems(w) + overlap_problems(w) + scroll_problems(w)
+            found = (
+                text_problems(w)
+                + overlap_problems(w)
+                + scroll_problems(w)
+                + combo_problems(w)
+                + message_problems(w)
+            )
             problems += [f"[{tabs.tabText(index)}] {p}" for p in found]
     w.tabs.setCurrentIndex(0)
     w.side_tabs.setCurrentIndex(0)
@@ -92,8 +104,77 @@ def test_nothing_cut_or_overlapping(flying_window, qtbot, size):
         QApplication.processEvents()
         problems += [f"[alarm {alarm}] {p}" for p in text_problems(w.banner)]
     w.banner.set_alarm("", acknowledged=False)
+    # The longest words the message areas are given, shown whole in their reserved lines.
+    for reason in LONG_REASONS:
+        w.banner.set_state("DISENGAGED", reason, armed=False)
+        QApplication.processEvents()
+        problems += [f"[reason] {p}" for p in message_problems(w.banner)]
     w.timer.start()
     assert problems == [], "\n".join(dict.fromkeys(problems))
+
+
+# The longest reasons the authority and the window put under the banner.
+LONG_REASONS = (
+    "not engaged yet — engages by itself once the sticks are centred and the throttle at zero",
+    "calibration refused: the vehicle is armed: land and disarm first, then calibrate",
+    "No stick commands are sent: the control core stopped — press Look again or Apply in "
+    "Connections",
+)
+SAFETY_ROW = (
+    "engage_button",
+    "disengage_button",
+    "arm_button",
+    "disarm_button",
+    "reset_button",
+    "land_button",
+    "hold_button",
+    "estop_button",
+)
+
+
+@pytest.mark.parametrize("size", SIZES[:3] + SIZES[5:6], ids=lambda s: f"{s[0]}x{s[1]}")
+def test_the_safety_row_never_moves_for_a_message(flying_window, qtbot, size):
+    """Issue 20 item 7: the buttons' places do not depend on any message — a reason that
+    wraps, the start-up box, an alarm, a status message, a stale vehicle, the state's words."""
+    w = flying_window
+    settle(qtbot, w, size)
+    w.timer.stop()  # the refresh would put its own words back meanwhile
+    banner = w.banner
+
+    def places() -> dict[str, tuple[int, int, int, int]]:
+        QApplication.processEvents()
+        return {
+            name: (
+                getattr(banner, name).mapTo(w, getattr(banner, name).rect().topLeft()).toTuple()
+                + getattr(banner, name).size().toTuple()
+            )
+            for name in SAFETY_ROW
+        }
+
+    before = places()
+    changes = {
+        "short reason": lambda: banner.set_state("ENGAGED", "ok", armed=True),
+        "wrapping reason": lambda: banner.set_state("DISENGAGED", " ".join(LONG_REASONS)),
+        "armed state words": lambda: banner.set_state(
+            "FAILSAFE", "link lost", armed=True, armed_note="last heard 9 s ago"
+        ),
+        "start-up box": lambda: w.show_startup_error(
+            "Cannot open /dev/input/event7: permission denied. " * 6
+        ),
+        "no start-up box": lambda: w.show_startup_error(""),
+        "alarm": lambda: banner.set_alarm("LINK LOST", acknowledged=False),
+        "alarm acknowledged": lambda: banner.set_alarm("LINK LOST", acknowledged=True),
+        "status message": lambda: w.statusBar().showMessage("vehicle: " + "PreArm: x " * 30),
+        "connection error": lambda: w.connections.set_status("not applied: " + "bad " * 80),
+    }
+    try:
+        for what, change in changes.items():
+            change()
+            assert places() == before, f"the safety row moved after: {what}"
+    finally:
+        banner.set_alarm("", acknowledged=False)
+        w.show_startup_error("")
+        w.timer.start()
 
 
 def test_small_screens_get_the_compact_layout(flying_window, qtbot):
