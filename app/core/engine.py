@@ -86,6 +86,10 @@ class CoreConfig:
     sim_vehicle_url: str | None = None  # where the built-in vehicle listens (default: free port)
     signing_key_file: Path | None = None  # MAVLink 2 signing key (32 raw bytes or a passphrase)
     mode: str | None = None  # flight mode asked for once the vehicle is known ("manual-throttle")
+    # The vehicle to fly (--target-system, the GUI's vehicle choice); None: the first autopilot
+    # heard (never system id 0, never a ground station).
+    target_system: int | None = None
+    arm_timeout_s: float = 30.0  # a TEMPORARILY_REJECTED arm is retried (1 Hz) this long
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,6 +178,12 @@ class _SafetyActions:
         if self._core.link is not None:
             self._core.link.force_disarm()
 
+    def cancel_force_disarm(self) -> None:
+        # E-stop reset: the link's own force-disarm repeats end now, not seconds later.
+        cancel = getattr(self._core.link, "cancel_force_disarm", None)
+        if cancel is not None:
+            cancel("e-stop reset")
+
     def arm(self) -> None:
         # The only call of link.arm() in the application: the authority decides when.
         if self._core.link is not None:
@@ -188,15 +198,17 @@ class _SafetyActions:
             try:
                 self._core.link.set_mode(name)
             except ValueError as exc:
-                log.error("failsafe mode change to %s impossible: %s", name, exc)
+                log.error("mode change to %s impossible: %s", name, exc)
+                self._core._emit("command_result", str(exc))
+                self._core.safety.mode_answered(False, str(exc))
 
     def park_motion(self) -> None:
         self._core.park("estop", estop=True)
 
     def send_frame(self, frame: ControlFrame) -> None:
-        """Land failsafe: centred sticks go out now; the link's keepalive repeats them."""
-        if self._core.link is not None:
-            self._core.link.submit(frame)
+        """Land failsafe: centred sticks go out now; the link's keepalive repeats them. Also
+        the first frame after an engage made by a timer (the stick held still)."""
+        self._core._submit(frame)
 
 
 class CockpitCore:
@@ -217,11 +229,13 @@ class CockpitCore:
                 # The looping demo pilot against the built-in vehicle may re-arm for its next
                 # circuit; nothing else ever re-arms by itself (docs/safety.md).
                 demo_loop=config.auto_arm and config.mavlink is None and config.sources == ["demo"],
+                arm_timeout_s=config.arm_timeout_s,
             ),
             _SafetyActions(self),
             clock=clock,
             on_transition=self._on_transition,
             on_notice=lambda text: self._emit("notice", text),
+            on_event=self._emit,
         )
         self.loop = InputLoop(
             self._on_batch, self._on_device_event, stale_after_s=config.stale_after_s
@@ -308,6 +322,7 @@ class CockpitCore:
                 self.link_url,
                 signing_key=key,
                 initial_mode=cfg.mode,
+                target_system=cfg.target_system,
                 system_id=cfg.system_id,
                 component_id=cfg.component_id,
                 protocol=cfg.protocol,
@@ -482,7 +497,8 @@ class CockpitCore:
             self._handle_actions(frame.actions)
         link = self.link
         assert link is not None
-        out = self.safety.filter(frame, link.submit if send else None)
+        # The vehicle first: a vehicle change ends the engagement before this frame can go out.
+        out = self.safety.filter(frame, self._submit if send else None, link.vehicle())
         log_ = self.session_log
         if log_ is None:
             return
@@ -491,6 +507,13 @@ class CockpitCore:
         elif not send:  # a newer frame of the same round carries its values to the wire
             result = FrameResult(out, "superseded", protocol=link.protocol)
             log_.write_frame(frame, result, self.safety.state.value, link.vehicle())
+
+    def _submit(self, frame: ControlFrame) -> None:
+        """To the link, for the vehicle the operator engaged with only (the link drops a frame
+        meant for an earlier vehicle epoch)."""
+        link = self.link
+        if link is not None:
+            link.submit(frame, epoch=self.safety.engaged_epoch)
 
     def _on_result(self, result: FrameResult) -> None:
         log_ = self.session_log
@@ -512,6 +535,10 @@ class CockpitCore:
                 self.disarm()
             elif name == "mode" and arg:
                 self.set_mode(arg)
+            elif name == "land":
+                self.land()
+            elif name == "hold":
+                self.hold()
             elif name == "log_start":
                 self._off_input_thread(self.start_log, self.config.log_dir)
             elif name == "log_stop":
@@ -566,12 +593,28 @@ class CockpitCore:
     def _on_link_event(self, kind: str, detail: Any) -> None:
         # Link loss needs no action here: the motion output parks by itself when telemetry goes
         # stale and eases back in when it returns; the authority sees it in its next tick.
-        if kind == "command_result" and isinstance(detail, tuple) and detail[0] == "force_disarm":
-            # The authority repeats force-disarm at 10 Hz and reports its confirmation from the
-            # heartbeat (snapshot().control.estop_detail): one line per repeat says nothing.
-            text = str(getattr(detail[1], "text", ""))
-            if "replaced by a newer" in text:
-                return
+        # Answers the authority waits on go to it (it decides what they mean).
+        if kind == "command_result" and isinstance(detail, tuple):
+            name, result = detail
+            text = str(getattr(result, "text", result))
+            if name == "force_disarm":
+                # The authority repeats force-disarm at 10 Hz and reports its confirmation from
+                # the heartbeat (snapshot().control.estop_detail): one line per repeat says
+                # nothing.
+                if "replaced by a newer" in text:
+                    return
+            elif name == "arm":
+                self.safety.arm_answered(getattr(result, "result", None), text)
+            elif name == "set_mode":
+                self.safety.mode_answered(bool(getattr(result, "ok", False)), text)
+        elif kind == "mode_request" and isinstance(detail, tuple):
+            self.safety.mode_requested(str(detail[1]))
+        elif kind == "command_refused" and isinstance(detail, tuple):
+            text = str(getattr(detail[1], "text", detail[1]))
+            if detail[0] == "force_disarm":
+                self.safety.force_disarm_refused(text)
+            self._emit("notice", text)
+            return
         self._emit(kind, detail)
 
     def _emit(self, kind: str, payload: Any) -> None:
@@ -627,14 +670,47 @@ class CockpitCore:
     def release_calibration(self, who: str = "calibration") -> ControlResult:
         return self.safety.release_calibration(who)
 
-    def set_mode(self, name: str) -> Any:
-        if self.link is None:
-            return None
+    def set_mode(self, name: str) -> ControlResult:
+        """Ask the vehicle for a flight mode, through the authority. A name the autopilot does
+        not have is refused with the list of its modes (also emitted as a "command_result")."""
+        link = self.link
+        if link is None:
+            return ControlResult("refused", "no vehicle link")
+        self._observe_vehicle()
         try:
-            return self.link.set_mode(name)
+            resolved = link.resolve_mode(name)
         except ValueError as exc:
             self._emit("command_result", str(exc))
-            return None
+            return ControlResult("refused", str(exc))
+        return self.safety.request_mode(resolved)
+
+    def land(self) -> ControlResult:
+        """The autopilot's own land mode (PX4 AUTO.LAND, ArduPilot LAND): a stop that is not a
+        fall. Through the authority; refused with the reason."""
+        return self.set_mode("land")
+
+    def hold(self) -> ControlResult:
+        """The autopilot's own hold mode (PX4 AUTO.LOITER, ArduPilot BRAKE, else LOITER)."""
+        return self.set_mode("hold")
+
+    def select_vehicle(self, system_id: int | None) -> ControlResult:
+        """Fly this system id (None: the first autopilot heard): the GUI's vehicle choice.
+        Refused unless disengaged; the change ends nothing else (a new engage is needed)."""
+        link = self.link
+        if link is None:
+            return ControlResult("refused", "no vehicle link")
+        state = self.safety.state
+        if state is not SafetyState.DISENGAGED:
+            return ControlResult(
+                "refused", f"{state.value}: disengage (or reset the e-stop) before choosing"
+            )
+        try:
+            text = link.select_vehicle(system_id)
+        except ValueError as exc:
+            return ControlResult("refused", str(exc))
+        self.config.target_system = system_id
+        self._observe_vehicle()
+        return ControlResult("done", text)
 
     def park(self, reason: str = "operator", *, estop: bool = False) -> None:
         if self.motion is not None:

@@ -44,6 +44,8 @@ ACTIONS: tuple[str, ...] = (
     "log_stop",
     "mode",  # needs an argument: the flight mode name
     "park",
+    "land",  # the autopilot's own land mode (PX4 AUTO.LAND, ArduPilot LAND)
+    "hold",  # the autopilot's own hold mode (PX4 AUTO.LOITER, ArduPilot BRAKE / LOITER)
 )
 
 

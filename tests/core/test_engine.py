@@ -248,7 +248,7 @@ def test_reports_read_in_one_round_go_out_as_one_frame_with_both_changes():
         c.thread.join(timeout=3)
         submitted = []
         submit = c.core.link.submit
-        c.core.link.submit = lambda frame: (submitted.append(frame), submit(frame))
+        c.core.link.submit = lambda frame, **kw: (submitted.append(frame), submit(frame, **kw))
         c.send(c.stick, x=900)  # both devices report before the loop reads either
         c.send(c.pedals, z=900)
         c.core.loop.run_once(0.1)

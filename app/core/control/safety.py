@@ -16,6 +16,17 @@ the automation for the run; nothing re-arms or re-engages until the operator ask
 exception is `demo_loop` (the demo pilot against the built-in vehicle), which may re-arm after
 each of its own landings while it stays engaged — and says so in `auto_arm_note`.
 
+Arming is a request the authority keeps until it can be answered (docs/safety.md "Arming"):
+engaged, throttle at zero and sticks streaming for `arm_stream_s`, any mode asked for answered,
+the vehicle's pre-arm checks passed where it reports them (SYS_STATUS health bit); then one arm.
+A TEMPORARILY_REJECTED answer is retried at most every `arm_retry_s` until `arm_timeout_s`;
+DENIED / FAILED, a disengage, a disarm or an e-stop end it.
+
+The vehicle is the one the operator engaged with: a vehicle change (`VehicleState.epoch`: another
+system id, the same id from a new address, a reboot) while engaged ends the engagement, and a
+new engage with the neutral check is needed; an e-stop stays latched and force-disarms the new
+vehicle until its heartbeat shows it disarmed.
+
 Pure logic: no Qt, no I/O, the clock is injected, the vehicle is what `observe_vehicle()` was
 last told. Thread-safe (GUI, signals and the input thread all call in). It never blocks: side
 effects go through `SafetyActions`, whose methods are non-blocking, and they run after the
@@ -41,6 +52,38 @@ _SWEEP_AFTER_NS = 5_000_000  # second stop_sending, for a frame submitted just a
 _MAX_TRANSITIONS = 1000
 _DEMO_REARM_AFTER_NS = 3_000_000_000  # the demo circuit waits this long on the ground
 ALARMS = ("", "ESTOP", "FAILSAFE", "LINK LOST")
+# MAV_RESULT values the arm request reads (the link's CommandResult.result).
+_ACCEPTED = 0
+_TEMPORARILY_REJECTED = 1
+_ARM_ANSWER_WAIT_NS = 5_000_000_000  # the link retries an unanswered arm for about 2.5 s
+_ARMED_AFTER_ACCEPT_NS = 3_000_000_000  # accepted: the heartbeat should show armed by then
+_MODE_ANSWER_WAIT_NS = 5_000_000_000
+# MAV_TYPE numbers to words for the status ("system 1 (px4, quadrotor)").
+MAV_TYPE_WORDS = {
+    1: "fixed wing",
+    2: "quadrotor",
+    3: "coaxial",
+    4: "helicopter",
+    10: "ground rover",
+    12: "submarine",
+    13: "hexarotor",
+    14: "octorotor",
+    15: "tricopter",
+    19: "VTOL",
+    20: "VTOL",
+    21: "VTOL",
+    22: "VTOL",
+}
+
+
+def describe_vehicle(v: VehicleState) -> str:
+    """'system 1 (px4, quadrotor) at 127.0.0.1:18570', '' before any vehicle."""
+    if v.system_id == 0:
+        return ""
+    kind = MAV_TYPE_WORDS.get(v.mav_type, f"type {v.mav_type}" if v.mav_type else "")
+    what = ", ".join(part for part in (v.autopilot, kind) if part and part != "unknown")
+    where = f" at {v.address[0]}:{v.address[1]}" if v.address else ""
+    return f"system {v.system_id}{f' ({what})' if what else ''}{where}"
 
 
 class SafetyActions(Protocol):
@@ -80,6 +123,13 @@ class SafetyConfig:
     auto_arm: bool = False
     demo_loop: bool = False
     estop_repeat_s: float = 0.1
+    # Arming (docs/safety.md "Arming"): sticks streaming with throttle at zero this long first,
+    # TEMPORARILY_REJECTED retried this often, the request given up after this long; a vehicle
+    # that has sent no SYS_STATUS yet is given status_wait_s to send one.
+    arm_stream_s: float = 0.5
+    arm_retry_s: float = 1.0
+    arm_timeout_s: float = 30.0
+    status_wait_s: float = 2.0
 
     def __post_init__(self) -> None:
         if self.failsafe_action not in FAILSAFE_ACTIONS:
@@ -87,7 +137,16 @@ class SafetyConfig:
                 f"failsafe action {self.failsafe_action!r} unknown: use one of "
                 f"{', '.join(FAILSAFE_ACTIONS)}"
             )
-        for name in ("neutral_margin", "throttle_max", "hold_s", "engage_timeout_s"):
+        for name in (
+            "neutral_margin",
+            "throttle_max",
+            "hold_s",
+            "engage_timeout_s",
+            "arm_stream_s",
+            "arm_retry_s",
+            "arm_timeout_s",
+            "status_wait_s",
+        ):
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"safety setting {name} = {value!r}: must be 0 or more")
@@ -136,6 +195,13 @@ class ControlStatus:
     calibration_hold: str = ""
     auto_arm_note: str = ""
     alarm: str = ""
+    # What a pending arm request waits for ("" = none pending), in words.
+    arm_pending: str = ""
+    # The vehicle flown ("system 1 (px4, quadrotor) at 127.0.0.1:18570") and how many other
+    # autopilots are heard but not flown; the last vehicle change in words.
+    vehicle_text: str = ""
+    other_vehicles: int = 0
+    vehicle_change: str = ""
 
 
 class Transition(NamedTuple):
@@ -158,6 +224,21 @@ class _Effects:
     calls: list[Callable[[], None]] = field(default_factory=list)
     transitions: list[Transition] = field(default_factory=list)
     notices: list[str] = field(default_factory=list)
+    events: list[tuple[str, str]] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class _ArmRequest:
+    """An arm the authority keeps until it can be answered (docs/safety.md "Arming")."""
+
+    auto: bool
+    t_start_ns: int
+    t_sent_ns: int = 0  # 0: not sent (waiting), else waiting for the answer since then
+    t_accepted_ns: int = 0
+    t_retry_ns: int = 0  # TEMPORARILY_REJECTED: not before then
+    words: str = ""  # the vehicle's last words about it
+    waiting: str = ""  # what it waits for now
+    sent: int = 0
 
 
 _CONTROL_ACTIONS = frozenset({"estop", "estop_reset", "engage", "disengage"})
@@ -176,12 +257,14 @@ class SafetyArbiter:
         clock: Callable[[], int] = time.monotonic_ns,
         on_transition: Callable[[SafetyState, SafetyState, str], None] | None = None,
         on_notice: Callable[[str], None] | None = None,
+        on_event: Callable[[str, str], None] | None = None,
     ) -> None:
         self.config = config or SafetyConfig()
         self._actions = actions
         self._clock = clock
         self._on_transition = on_transition
         self._on_notice = on_notice
+        self._on_event = on_event
         self._lock = threading.RLock()
         self._state = SafetyState.DISENGAGED
         self._reason = "not engaged yet"
@@ -220,6 +303,18 @@ class SafetyArbiter:
         self.arm_requests = 0
         self.arms_sent = 0
         self.auto_arms_sent = 0
+        # Arming as a request; modes asked for and not answered yet.
+        self._arm_req: _ArmRequest | None = None
+        self._throttle_zero_since_ns: int | None = None
+        self._mode_pending = ""
+        self._mode_asked_ns = 0
+        # Vehicle identity: the epoch seen last, the one engaged with, when it was first seen.
+        self._epoch = 0
+        self._engaged_epoch = 0
+        self._epoch_since_ns = clock()
+        self._vehicle_change = ""
+        self._estop_refusal = ""
+        self._stream_started = False
 
     # ------------------------------------------------------------------ read-only views
     @property
@@ -234,6 +329,15 @@ class SafetyArbiter:
     def transitions(self) -> list[Transition]:
         with self._lock:
             return list(self._transitions)
+
+    @property
+    def engaged_epoch(self) -> int:
+        """The vehicle epoch the operator engaged with: the link sends sticks only to it."""
+        return self._engaged_epoch
+
+    @property
+    def arm_pending(self) -> bool:
+        return self._arm_req is not None
 
     @property
     def engage_pending(self) -> bool:
@@ -272,6 +376,7 @@ class SafetyArbiter:
         self,
         frame: ControlFrame,
         submit: Callable[[ControlFrame], None] | None = None,
+        vehicle: VehicleState | None = None,
     ) -> ControlFrame | None:
         """What to send for this frame; None = send nothing.
 
@@ -279,16 +384,20 @@ class SafetyArbiter:
         `land_throttle`), "stop" / "disarm" None. Button edges in `frame.actions` ("estop",
         "estop_reset", "engage", "disengage") act first. Given `submit`, the result is passed to
         it under the arbiter's lock, so an e-stop from another thread cannot slip in between the
-        decision and the send."""
+        decision and the send. `vehicle`: the link's latest telemetry, read first, so a vehicle
+        change ends the engagement before this frame can go out."""
         effects = _Effects()
         with self._lock:
             now = self._clock()
+            if vehicle is not None:
+                self._set_vehicle(vehicle, now, effects)
             for action in frame.actions:
                 self._frame_action(action.partition(":")[0], now, effects)
             self._last_frame = frame
             self._observe(frame, now)
             self._advance(now, effects)
             out = self._output(frame)
+            self._throttle_watch(out, now)
             if out is None:
                 self._sweep(now, effects)
             elif submit is not None:
@@ -304,20 +413,26 @@ class SafetyArbiter:
         with self._lock:
             now = self._clock() if now_ns is None else now_ns
             if vehicle is not None:
-                self._set_vehicle(vehicle)
+                self._set_vehicle(vehicle, now, effects)
             if self._last_frame is not None:
                 self._observe(self._last_frame, now)
             self._advance(now, effects)
             self._automation(now, effects)
             self._vehicle_watch(now, effects)
+            self._start_stream(now, effects)
+            self._arm_watch(now, effects)
+            if self._mode_pending and now - self._mode_asked_ns > _MODE_ANSWER_WAIT_NS:
+                self._mode_pending = ""
             if self._output_state() is None:
                 self._sweep(now, effects)
         self._run(effects)
 
     def observe_vehicle(self, vehicle: VehicleState) -> None:
         """The link's latest telemetry (link_up, armed from the heartbeat, its receive time)."""
+        effects = _Effects()
         with self._lock:
-            self._set_vehicle(vehicle)
+            self._set_vehicle(vehicle, self._clock(), effects)
+        self._run(effects)
 
     # ------------------------------------------------------------------ operator commands
     def request_engage(self) -> EngageResult:
@@ -363,14 +478,74 @@ class SafetyArbiter:
         effects = _Effects()
         with self._lock:
             self.arm_requests += 1
+            now = self._clock()
             blocker = self._arm_blocker()
             if blocker:
                 result = self._refuse_request("arm", blocker, effects)
+            elif self._arm_req is not None:
+                result = EngageResult("pending", f"arm already asked: {self._arm_pending_words()}")
             else:
-                self._send_arm(self._clock(), effects, auto=False)
-                result = EngageResult("done", "arm sent: waiting for the vehicle")
+                self._start_arm(now, effects, auto=False)
+                self._arm_watch(now, effects)
+                result = EngageResult("pending", self._arm_pending_words() or "arm sent")
         self._run(effects)
         return result
+
+    def arm_answered(self, result: int | None, text: str) -> None:
+        """The vehicle's answer to our arm (the link's "command_result" for "arm"): `result` is
+        the MAV_RESULT, None when none came (no answer, replaced, vehicle changed)."""
+        effects = _Effects()
+        with self._lock:
+            self._arm_answer(result, text, self._clock(), effects)
+        self._run(effects)
+
+    def mode_requested(self, name: str) -> None:
+        """A mode was asked of the vehicle outside request_mode (the link's initial mode): an
+        arm waits for its answer."""
+        with self._lock:
+            self._mode_pending = name or "?"
+            self._mode_asked_ns = self._clock()
+
+    def mode_answered(self, ok: bool, text: str) -> None:
+        """The answer to a mode request (accepted, refused, no answer)."""
+        effects = _Effects()
+        with self._lock:
+            asked, self._mode_pending = self._mode_pending, ""
+            if asked and not ok and self._arm_req is not None:
+                self._end_arm(f"arm not sent: {text}", effects, refused=True)
+        self._run(effects)
+
+    def request_mode(self, name: str, why: str = "operator") -> EngageResult:
+        """Ask the vehicle for a flight mode (already resolved to the autopilot's name by the
+        caller): refused while the e-stop is latched or with no vehicle."""
+        effects = _Effects()
+        with self._lock:
+            if self._state is SafetyState.ESTOP:
+                result = self._refuse_request(
+                    f"mode {name}", f"{self._reason}: reset the e-stop first", effects
+                )
+            elif not self._vehicle.link_up:
+                result = self._refuse_request(
+                    f"mode {name}", "no vehicle heartbeat on the link: no mode to change", effects
+                )
+            elif self._actions is None:
+                result = EngageResult("refused", "no vehicle link")
+            else:
+                self._mode_pending = name
+                self._mode_asked_ns = self._clock()
+                actions = self._actions
+                effects.calls.append(lambda: actions.set_mode(name))
+                log.info("mode %s asked (%s)", name, why)
+                result = EngageResult("done", f"mode {name} asked: waiting for the vehicle")
+        self._run(effects)
+        return result
+
+    def force_disarm_refused(self, text: str) -> None:
+        """The vehicle answered our force-disarm with something else than ACCEPTED (DENIED):
+        the e-stop goes on, and its status says so with the vehicle's words."""
+        with self._lock:
+            if self._state is SafetyState.ESTOP:
+                self._estop_refusal = text
 
     def request_disarm(self) -> EngageResult:
         """The operator asks to disarm (a plain disarm, which autopilots refuse in the air; use
@@ -380,6 +555,8 @@ class SafetyArbiter:
             self._operator_disarm = True
             self._demo_rearm = False
             self._auto_arm = False
+            if self._arm_req is not None:
+                self._end_arm("arm cancelled: the operator disarmed", effects, refused=False)
             disarm = getattr(self._actions, "disarm", None)
             if disarm is None:
                 return EngageResult("refused", "no vehicle link to disarm over")
@@ -473,16 +650,59 @@ class SafetyArbiter:
                 calibration_hold=", ".join(self._calibration),
                 auto_arm_note=self._auto_arm_note(),
                 alarm=self._alarm(),
+                arm_pending=self._arm_pending_words(),
+                vehicle_text=describe_vehicle(v) if self._vehicle_known else "",
+                other_vehicles=sum(
+                    1
+                    for h in v.vehicles
+                    if (h.system_id, h.component_id) != (v.system_id, v.component_id)
+                ),
+                vehicle_change=self._vehicle_change,
             )
 
     # ------------------------------------------------------------------ internals (locked)
-    def _set_vehicle(self, vehicle: VehicleState) -> None:
+    def _set_vehicle(self, vehicle: VehicleState, now: int, effects: _Effects) -> None:
         self._vehicle = vehicle
+        if vehicle.epoch != self._epoch:
+            old, self._epoch = self._epoch, vehicle.epoch
+            self._epoch_since_ns = now
+            if old != 0:
+                self._on_vehicle_change(vehicle, now, effects)
         if vehicle.link_up:
             self._vehicle_known = True
             if self._state is SafetyState.ESTOP:
                 # Every heartbeat counts: armed again after a confirmed disarm is unconfirmed.
                 self._estop_confirm = self._estop_now()
+
+    def _on_vehicle_change(self, v: VehicleState, now: int, effects: _Effects) -> None:
+        """Another vehicle (system id, address) or the same one rebooted: nothing the operator
+        engaged with or asked for carries over to it."""
+        what = v.change_reason or f"vehicle changed to system {v.system_id}"
+        self._vehicle_change = what
+        self._seen_armed = False
+        self._self_disarm_note = ""
+        if self._arm_req is not None:
+            self._end_arm(f"arm cancelled: vehicle changed ({what})", effects, refused=False)
+        if self._state is SafetyState.ESTOP:
+            # Still latched: the new vehicle is force-disarmed until its heartbeat shows it.
+            self._estop_t_ns = now
+            self._estop_confirm = "pending"
+            self._estop_refusal = ""
+            self._force_disarm(now, effects)
+            self._notice(f"vehicle changed during the e-stop ({what}): force-disarming it", effects)
+            return
+        if self._state in (SafetyState.ENGAGED, SafetyState.FAILSAFE):
+            self._end_automation()
+            self._transition(
+                SafetyState.DISENGAGED,
+                f"vehicle changed ({what}): engage again (neutral check) to fly it",
+                now,
+                effects,
+            )
+            self._stop(effects)
+        else:
+            self._notice(f"vehicle changed: {what}", effects)
+        self._pending_since_ns = None
 
     def _frame_action(self, name: str, now: int, effects: _Effects) -> None:
         if name not in _CONTROL_ACTIONS:
@@ -566,6 +786,11 @@ class SafetyArbiter:
             return "already armed"
         if getattr(self._actions, "arm", None) is None:
             return "no vehicle link to arm over"
+        if self._state is not SafetyState.ENGAGED:
+            return "engage first: arming needs the sticks streaming, centred, throttle at zero"
+        frame = self._last_frame
+        if frame is not None and not frame.throttle <= self.config.throttle_max:
+            return f"throttle at {frame.throttle * 100:.0f} %, pull it to zero to arm"
         return ""
 
     def _request_engage(self, now: int, effects: _Effects, *, auto: bool = False) -> EngageResult:
@@ -633,27 +858,170 @@ class SafetyArbiter:
         self._after_failsafe = False
         self._self_disarm_note = ""
         self._last_notice_key = ""
+        self._engaged_epoch = self._vehicle.epoch
+        self._throttle_zero_since_ns = None  # counted from the first frame sent
+        self._stream_started = False
         self._transition(SafetyState.ENGAGED, "neutral check passed", now, effects)
         if self._auto_arm:  # --arm / --fly: on the first engage of the run, and only then
             self._auto_arm = False
             if self._vehicle.link_up and not self._vehicle.armed and not self._arm_blocker():
-                self._send_arm(now, effects, auto=True)
+                self._start_arm(now, effects, auto=True)
                 self._demo_rearm = self.config.demo_loop
 
-    def _send_arm(self, now: int, effects: _Effects, *, auto: bool) -> None:
-        arm = getattr(self._actions, "arm", None)
-        if arm is None:
-            return
-        self._last_arm_ns = now
+    def _start_arm(self, now: int, effects: _Effects, *, auto: bool) -> None:
+        """A new arm request: kept until it can be sent (`_arm_watch`)."""
+        self._arm_req = _ArmRequest(auto=auto, t_start_ns=now)
         self._armed_since_arm = False
         self._operator_disarm = False
         self._self_disarm_note = ""
         self._last_notice_key = ""
+        who = "automatic (--arm)" if auto else "operator"
+        log.info("arm requested (%s)", who)
+        effects.events.append(("arm_requested", f"arm requested ({who})"))
+
+    def _send_arm(self, now: int, effects: _Effects) -> None:
+        arm = getattr(self._actions, "arm", None)
+        req = self._arm_req
+        if arm is None or req is None:
+            return
+        self._last_arm_ns = now
+        req.t_sent_ns = now
+        req.sent += 1
+        req.waiting = ""
         self.arms_sent += 1
-        if auto:
+        if req.auto:
             self.auto_arms_sent += 1
-        log.info("arm sent (%s)", "automatic" if auto else "operator")
+        log.info("arm sent (%s, try %d)", "automatic" if req.auto else "operator", req.sent)
         effects.calls.append(arm)
+
+    def _end_arm(self, text: str, effects: _Effects, *, refused: bool) -> None:
+        """The request is over without the vehicle armed: said once, as a notice (and as an
+        "arm_refused" event when the vehicle refused)."""
+        self._arm_req = None
+        self._notice(text, effects)
+        if refused:
+            effects.events.append(("arm_refused", text))
+
+    def _arm_wait(self, now: int) -> str:
+        """What the pending arm still waits for ("" = may be sent now)."""
+        cfg = self.config
+        v = self._vehicle
+        if not v.link_up:
+            return "waiting for the vehicle's heartbeat"
+        if self._mode_pending:
+            return f"waiting for the vehicle to answer mode {self._mode_pending}"
+        since = self._throttle_zero_since_ns
+        if since is None:
+            frame = self._last_frame
+            throttle = frame.throttle * 100 if frame is not None else 0.0
+            return f"throttle at {throttle:.0f} %: pull it to zero to arm"
+        streamed = (now - since) / 1e9
+        if streamed < cfg.arm_stream_s:
+            return f"streaming sticks {streamed:.1f} s of {cfg.arm_stream_s:g} s"
+        if v.prearm_ok is False:
+            return "waiting for the vehicle's pre-arm checks"
+        if (
+            v.prearm_ok is None
+            and v.autopilot in ("px4", "ardupilot")  # they report readiness in SYS_STATUS
+            and now - self._epoch_since_ns < int(cfg.status_wait_s * 1e9)
+        ):
+            return "waiting for the vehicle's status (SYS_STATUS)"
+        return ""
+
+    def _arm_watch(self, now: int, effects: _Effects) -> None:
+        req = self._arm_req
+        if req is None:
+            return
+        v = self._vehicle
+        cfg = self.config
+        if v.link_up and v.armed:
+            self._arm_req = None  # done: the heartbeat shows it ("armed" is said by the watch)
+            return
+        if self._state is not SafetyState.ENGAGED:
+            self._end_arm("arm cancelled: not engaged", effects, refused=False)
+            return
+        if now - req.t_start_ns > int(cfg.arm_timeout_s * 1e9):
+            words = f": the vehicle said {req.words}" if req.words else f": {req.waiting}"
+            self._end_arm(
+                f"arm given up after {cfg.arm_timeout_s:g} s{words}",
+                effects,
+                refused=bool(req.words),
+            )
+            return
+        if req.t_accepted_ns:
+            if now - req.t_accepted_ns > _ARMED_AFTER_ACCEPT_NS:
+                self._end_arm(
+                    "arm accepted, but the vehicle's heartbeat does not show it armed",
+                    effects,
+                    refused=False,
+                )
+            return
+        if req.t_sent_ns:
+            if now - req.t_sent_ns > _ARM_ANSWER_WAIT_NS:
+                self._end_arm("arm: no answer from the vehicle", effects, refused=False)
+            return
+        if now < req.t_retry_ns:
+            left = (req.t_retry_ns - now) / 1e9
+            req.waiting = f"vehicle says not yet: {req.words}, retry in {left:.0f} s"
+            return
+        req.waiting = self._arm_wait(now)
+        if not req.waiting:
+            self._send_arm(now, effects)
+
+    def _arm_answer(self, result: int | None, text: str, now: int, effects: _Effects) -> None:
+        req = self._arm_req
+        if req is None or not req.t_sent_ns or req.t_accepted_ns:
+            return  # not an answer to a request in flight (or already accepted)
+        if result == _ACCEPTED:
+            req.t_accepted_ns = now
+            return
+        words = text.split(":", 1)[1].strip() if ":" in text else text
+        if result == _TEMPORARILY_REJECTED:
+            req.t_sent_ns = 0
+            req.t_retry_ns = now + int(self.config.arm_retry_s * 1e9)
+            if words != req.words:  # said once per change of the vehicle's words
+                req.words = words
+                self._notice(f"arm: the vehicle says not yet ({words}): retrying", effects)
+                effects.events.append(("arm_refused", f"temporarily rejected: {words}"))
+            return
+        if "replaced by a newer" in text:
+            return
+        req.words = words
+        self._end_arm(text, effects, refused=result is not None)
+
+    def _arm_pending_words(self) -> str:
+        req = self._arm_req
+        if req is None:
+            return ""
+        if req.t_accepted_ns:
+            return "accepted: waiting for the vehicle's heartbeat to show it armed"
+        if req.t_sent_ns:
+            return "arm sent: waiting for the vehicle's answer"
+        return req.waiting or "arm requested"
+
+    def _throttle_watch(self, out: ControlFrame | None, now: int) -> None:
+        """How long sticks with the throttle at zero have been going out (arming needs it)."""
+        engaged = out is not None and self._state is SafetyState.ENGAGED
+        if not engaged or not out.throttle <= self.config.throttle_max:
+            self._throttle_zero_since_ns = None
+        elif self._throttle_zero_since_ns is None:
+            self._throttle_zero_since_ns = now
+        if engaged:
+            self._stream_started = True
+
+    def _start_stream(self, now: int, effects: _Effects) -> None:
+        """Engaged by a timer with the stick still (no new frame): the last frame goes out now,
+        so the vehicle gets manual control (an arm needs it) and the keepalive repeats it."""
+        send_frame = getattr(self._actions, "send_frame", None)
+        frame = self._last_frame
+        if self._state is not SafetyState.ENGAGED or self._stream_started or frame is None:
+            return
+        if send_frame is None:
+            return
+        self._stream_started = True
+        out = replace(frame, actions=(), t_frame_ns=now, from_input=False)
+        self._throttle_watch(out, now)
+        effects.calls.append(lambda: send_frame(out))
 
     def _end_automation(self) -> None:
         self._auto_engage = False
@@ -674,19 +1042,28 @@ class SafetyArbiter:
             and not self._vehicle.armed
             and self._armed_since_arm
             and now - self._last_arm_ns >= _DEMO_REARM_AFTER_NS
+            and self._arm_req is None
             and not self._arm_blocker()
         ):
             # The demo circuit landed and the built-in vehicle disarmed itself: next circuit.
-            self._send_arm(now, effects, auto=True)
+            self._start_arm(now, effects, auto=True)
 
     def _vehicle_watch(self, now: int, effects: _Effects) -> None:
         v = self._vehicle
         fresh = v.link_up and v.t_heartbeat_ns > 0
         if fresh and v.armed:
+            if not self._seen_armed:
+                effects.events.append(
+                    ("armed", f"{describe_vehicle(v)} armed (seen in its heartbeat)")
+                )
             self._seen_armed = True
             self._armed_since_arm = True
         elif fresh and self._seen_armed:
             self._seen_armed = False
+            if self._state is not SafetyState.ESTOP and not self._operator_disarm:
+                effects.events.append(
+                    ("vehicle_disarmed", f"{describe_vehicle(v)} disarmed (seen in its heartbeat)")
+                )
             if not self._operator_disarm and self._state is not SafetyState.ESTOP:
                 # Landed and auto-disarmed, another GCS, a vehicle-side failsafe: not ours.
                 if not self._demo_rearm:
@@ -728,6 +1105,9 @@ class SafetyArbiter:
         confirm = self._estop_now()
         if confirm == "confirmed" and self._estop_confirm != "confirmed":
             log.warning("e-stop: vehicle disarmed (seen in its heartbeat)")
+            effects.events.append(
+                ("estop_confirmed", "e-stop: vehicle disarmed (seen in its heartbeat)")
+            )
         self._estop_confirm = confirm
         # Armed, or no heartbeat since the e-stop yet: keep force-disarming (also after the
         # link came back, or when something re-armed it while latched).
@@ -765,7 +1145,9 @@ class SafetyArbiter:
         self._sweep_due = True
         self._estop_t_ns = now
         self._estop_confirm = "pending"
+        self._estop_refusal = ""
         self._transition(SafetyState.ESTOP, f"e-stop from {source}", now, effects)
+        effects.events.append(("estop", f"e-stop from {source}"))
         self._force_disarm(now, effects)
         if actions is not None:
             effects.calls.append(actions.park_motion)
@@ -776,7 +1158,11 @@ class SafetyArbiter:
         self._end_automation()
         self._neutral_since_ns = None  # a fresh neutral check, counted from now
         self._estop_confirm = ""
+        self._estop_refusal = ""
         self._transition(SafetyState.DISENGAGED, "e-stop reset", now, effects)
+        cancel = getattr(self._actions, "cancel_force_disarm", None)
+        if cancel is not None:  # every force-disarm the link still repeats ends now
+            effects.calls.append(cancel)
         return True
 
     def _failsafe(self, reason: str, now: int, effects: _Effects) -> None:
@@ -785,6 +1171,7 @@ class SafetyArbiter:
         self._end_automation()
         self._failsafe_t_ns = now
         self._transition(SafetyState.FAILSAFE, f"{reason}: failsafe {action}", now, effects)
+        effects.events.append(("failsafe", f"{reason}: failsafe {action}"))
         actions = self._actions
         if actions is None:
             return
@@ -851,6 +1238,11 @@ class SafetyArbiter:
             return "vehicle disarmed (seen in its heartbeat)"
         if confirm == "link lost":
             return "link lost: disarm NOT confirmed"
+        if self._estop_refusal:
+            return (
+                f"{self._estop_refusal}; force-disarm still sent ({self.force_disarms_sent}x) "
+                "until its heartbeat shows it disarmed"
+            )
         return (
             f"force-disarm sent ({self.force_disarms_sent}x): waiting for the vehicle's "
             "heartbeat to show it disarmed"
@@ -931,6 +1323,10 @@ class SafetyArbiter:
         self._state = new
         self._reason = reason
         self._t_state_ns = now
+        if old is SafetyState.FAILSAFE:
+            effects.events.append(("failsafe_end", f"failsafe over: {reason}"))
+        if new is not SafetyState.ENGAGED and self._arm_req is not None:
+            self._end_arm(f"arm cancelled: {reason}", effects, refused=False)
         entry = Transition(now, old, new, reason)
         self._transitions.append(entry)
         if len(self._transitions) > _MAX_TRANSITIONS:
@@ -950,3 +1346,6 @@ class SafetyArbiter:
         if self._on_transition is not None:
             for entry in effects.transitions:
                 self._on_transition(entry.old, entry.new, entry.reason)
+        if self._on_event is not None:
+            for kind, text in effects.events:
+                self._on_event(kind, text)

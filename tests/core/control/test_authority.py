@@ -103,7 +103,7 @@ def frame(roll=0.0, pitch=0.0, yaw=0.0, throttle=0.0) -> ControlFrame:
 # ---------------------------------------------------------------- case 1: arm once, never re-arm
 def test_auto_arm_arms_once_on_the_first_engage_and_never_after_a_vehicle_disarm():
     rig = Rig(auto_engage=True, auto_arm=True)
-    rig.run(500)
+    rig.run(1_000)  # engaged after 300 ms, the arm after 0.5 s of sticks streaming
     assert rig.state is SafetyState.ENGAGED
     assert rig.actions.count("arm") == 1
     rig.heartbeat(armed=True)
@@ -119,7 +119,7 @@ def test_auto_arm_arms_once_on_the_first_engage_and_never_after_a_vehicle_disarm
 
 def test_estop_reset_never_re_engages_or_re_arms():
     rig = Rig(auto_engage=True, auto_arm=True)
-    rig.run(500)
+    rig.run(1_000)
     rig.heartbeat(armed=True)
     rig.auth.estop("test")
     rig.heartbeat(armed=False)
@@ -132,7 +132,7 @@ def test_estop_reset_never_re_engages_or_re_arms():
 
 def test_demo_loop_may_re_arm_for_its_next_circuit_and_says_so():
     rig = Rig(auto_engage=True, auto_arm=True, demo_loop=True)
-    rig.run(500)
+    rig.run(1_000)
     rig.heartbeat(armed=True)
     rig.run(3_500)
     rig.heartbeat(armed=False)  # the demo circuit landed, the built-in vehicle disarmed
@@ -204,7 +204,7 @@ def test_no_engage_and_no_arm_without_a_vehicle_heartbeat():
     assert rig.actions.count("arm") == 0
     # The vehicle appears: the one-shot automation goes ahead.
     rig.vehicle = VehicleState(link_up=True, system_id=1, component_id=1)
-    rig.run(600)
+    rig.run(1_200)
     assert rig.state is SafetyState.ENGAGED
     assert rig.actions.count("arm") == 1
 

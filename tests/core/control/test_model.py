@@ -81,7 +81,7 @@ class ScriptedVehicleLink:
         self._events("command_result", (name, CommandResult(ok, text)))
 
     # -- what the engine calls -----------------------------------------------------------
-    def submit(self, frame: ControlFrame) -> None:
+    def submit(self, frame: ControlFrame, epoch: int | None = None) -> None:
         self.submits += 1
 
     def stop_sending(self) -> None:
