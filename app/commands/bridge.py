@@ -73,7 +73,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--engage", action="store_true", help="engage as soon as the neutral check passes"
     )
-    p.add_argument("--arm", action="store_true", help="arm the vehicle once engaged")
+    p.add_argument(
+        "--arm",
+        action="store_true",
+        help="arm the vehicle once engaged and ready: after 0.5 s of sticks at throttle zero, the "
+        "mode asked for accepted and the vehicle's pre-arm checks passed; once per run",
+    )
+    p.add_argument(
+        "--arm-timeout",
+        type=seconds,
+        default=30.0,
+        metavar="S",
+        help="retry an arm the vehicle answers 'not yet' (TEMPORARILY_REJECTED) each second for "
+        "at most S seconds (default 30)",
+    )
+    p.add_argument(
+        "--target-system",
+        type=mavlink_id,
+        default=None,
+        metavar="N",
+        help="fly the vehicle with MAVLink system id N (1..255) and no other; default: the first "
+        "autopilot heard (never id 0, never a ground station)",
+    )
     p.add_argument("--duration", type=seconds, metavar="S", help="stop after S seconds")
     p.add_argument("--log", type=Path, metavar="DIR", help="write a CSV session log into DIR")
     p.add_argument("--send-mode", choices=SEND_MODES, default="on-change")
@@ -203,6 +224,27 @@ class SignalPipe:
         os.close(self._write_fd)
 
 
+def _vehicle_text(v: VehicleState, now_ns: int, other_vehicles: int) -> str:
+    """'sys 1 STABILIZED ARMED alt 12.3 m hdg 90.0'; a value not heard within its freshness
+    window (docs/safety.md "Freshness") is "stale", never its last number."""
+    if not v.system_id:
+        return "no vehicle link"
+    who = f"sys {v.system_id}"
+    if not v.link_up:
+        return f"{who} link lost (last heard {_age(v, now_ns)} ago)"
+    mode = (v.mode or "?") if v.fresh("mode", now_ns) else "stale"
+    armed = ("ARMED" if v.armed else "disarmed") if v.fresh("armed", now_ns) else "armed? stale"
+    alt = f"alt {v.alt_m:6.1f} m" if v.fresh("alt_m", now_ns) else "alt stale"
+    hdg = f"hdg {v.heading_deg:5.1f}" if v.fresh("heading_deg", now_ns) else "hdg stale"
+    others = f" (+{other_vehicles} other heard, not flown)" if other_vehicles else ""
+    return f"{who} {mode} {armed} {alt} {hdg}{others}"
+
+
+def _age(v: VehicleState, now_ns: int) -> str:
+    last = v.t_last_message_ns or v.t_heartbeat_ns
+    return f"{(now_ns - last) / 1e9:.1f} s" if last else "never"
+
+
 def _status_line(core, started: float) -> str:
     snap = core.snapshot()
     control = snap.control
@@ -211,15 +253,10 @@ def _status_line(core, started: float) -> str:
     rate = f"{link.send_rate_hz:5.0f} Hz" if link else "  -  "
     lat = (
         f"p50 {link.latency_p50_ms:.3f} ms p99 {link.latency_p99_ms:.3f} ms"
-        if link and link.frames_sent
+        if link and link.latency_p50_ms is not None and link.latency_p99_ms is not None
         else "p50 - p99 -"
     )
-    vehicle = (
-        f"{v.mode or '?'} {'ARMED' if v.armed else 'disarmed'} alt {v.alt_m:6.1f} m "
-        f"hdg {v.heading_deg:5.1f}"
-        if v.link_up
-        else "no vehicle link"
-    )
+    vehicle = _vehicle_text(v, time.monotonic_ns(), control.other_vehicles)
     f = snap.frame
     sticks = (
         f"r {f.roll:+.2f} p {f.pitch:+.2f} y {f.yaw:+.2f} t {f.throttle:.2f}" if f else "no input"
@@ -230,6 +267,8 @@ def _status_line(core, started: float) -> str:
         else ""
     )
     detail = f" | {control.estop_detail}" if control.estop_detail else ""
+    if control.arm_pending:
+        detail += f" | arm: {control.arm_pending}"
     if control.alarm and control.alarm not in ("ESTOP",):
         detail += f" | {control.alarm}: {control.next_step}"
     radio = ""
@@ -278,6 +317,8 @@ def run(args: argparse.Namespace) -> int:
         auto_arm=args.arm,
         signing_key_file=args.signing_key,
         mode="manual-throttle" if demo_mode else args.mode,
+        target_system=args.target_system,
+        arm_timeout_s=args.arm_timeout,
     )
     signals = SignalPipe()  # before the (slow) start: a SIGTERM now also exits cleanly
     try:
@@ -307,6 +348,15 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
             "transition",
             "link_lost",
             "link_up",
+            "vehicle_changed",
+            "arm_requested",
+            "arm_refused",
+            "armed",
+            "vehicle_disarmed",
+            "failsafe",
+            "failsafe_end",
+            "estop",
+            "estop_confirmed",
         ):
             messages.put(f"bridge: {kind}: {_describe(payload)}")
         elif kind == "device" and devices_listed.is_set():

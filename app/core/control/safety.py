@@ -314,6 +314,7 @@ class SafetyArbiter:
         self._epoch_since_ns = clock()
         self._vehicle_change = ""
         self._estop_refusal = ""
+        self._estop_confirm_said = False
         self._stream_started = False
 
     # ------------------------------------------------------------------ read-only views
@@ -687,6 +688,7 @@ class SafetyArbiter:
             # Still latched: the new vehicle is force-disarmed until its heartbeat shows it.
             self._estop_t_ns = now
             self._estop_confirm = "pending"
+            self._estop_confirm_said = False
             self._estop_refusal = ""
             self._force_disarm(now, effects)
             self._notice(f"vehicle changed during the e-stop ({what}): force-disarming it", effects)
@@ -997,6 +999,10 @@ class SafetyArbiter:
             return "accepted: waiting for the vehicle's heartbeat to show it armed"
         if req.t_sent_ns:
             return "arm sent: waiting for the vehicle's answer"
+        now = self._clock()
+        if now < req.t_retry_ns:
+            left = (req.t_retry_ns - now) / 1e9
+            return f"vehicle says not yet: {req.words}, retry in {left:.0f} s"
         return req.waiting or "arm requested"
 
     def _throttle_watch(self, out: ControlFrame | None, now: int) -> None:
@@ -1103,11 +1109,14 @@ class SafetyArbiter:
 
     def _estop_watch(self, now: int, effects: _Effects) -> None:
         confirm = self._estop_now()
-        if confirm == "confirmed" and self._estop_confirm != "confirmed":
+        if confirm == "confirmed" and not self._estop_confirm_said:
+            self._estop_confirm_said = True  # once per confirmation (armed again: said again)
             log.warning("e-stop: vehicle disarmed (seen in its heartbeat)")
             effects.events.append(
                 ("estop_confirmed", "e-stop: vehicle disarmed (seen in its heartbeat)")
             )
+        elif confirm == "pending":
+            self._estop_confirm_said = False
         self._estop_confirm = confirm
         # Armed, or no heartbeat since the e-stop yet: keep force-disarming (also after the
         # link came back, or when something re-armed it while latched).
@@ -1145,6 +1154,7 @@ class SafetyArbiter:
         self._sweep_due = True
         self._estop_t_ns = now
         self._estop_confirm = "pending"
+        self._estop_confirm_said = False
         self._estop_refusal = ""
         self._transition(SafetyState.ESTOP, f"e-stop from {source}", now, effects)
         effects.events.append(("estop", f"e-stop from {source}"))
