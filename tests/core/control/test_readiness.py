@@ -5,6 +5,7 @@ vehicle; the same Rig as test_authority."""
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
 from app.core.control.safety import ControlStatus, SafetyArbiter, SafetyConfig
@@ -172,7 +173,7 @@ def test_temporarily_rejected_is_retried_every_second_and_said_once_per_change()
         count = rig.actions.count("arm")
         assert rig.run_until(lambda n=count: rig.actions.count("arm") == n + 1, 1_500)
     times = rig.actions.times["arm"]
-    assert all(b - a >= 1_000 * MS for a, b in zip(times, times[1:], strict=False)), times
+    assert all(b - a >= 1_000 * MS for a, b in itertools.pairwise(times)), times
     said = [n for n in rig.notices if "not yet" in n]
     assert len(said) == 1, rig.notices  # the same words: said once
     rig.auth.arm_answered(TEMPORARILY_REJECTED, "arming temporarily rejected: heading")
