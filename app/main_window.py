@@ -468,10 +468,13 @@ class MainWindow(QMainWindow):
         """Ask the vehicle for a flight mode now; its ack arrives as a "command_result"."""
         if self.core is None or not self._core_alive(self.core):
             text = f"mode {name}: NO CONTROL CORE, nothing was sent"
-        elif self.core.set_mode(name) is None:
-            return  # refused before sending: the core emitted the reason as a command_result
         else:
-            text = f"mode {name.upper()} asked: waiting for the vehicle's answer"
+            # Through the authority: refused (unknown name, no vehicle...) with the reason.
+            result = self.core.set_mode(name)
+            if getattr(result, "status", "") == "refused":
+                text = f"mode {name} refused: {result.reason}"
+            else:
+                text = f"mode {name.upper()} asked: waiting for the vehicle's answer"
         self.connections.set_mode_status(text)
         self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
 

@@ -98,14 +98,18 @@ def test_window_builds_and_bars_follow_demo(window, qtbot):
     assert len(w.plot.buffer) > 5  # the time plot is being fed
 
 
-def test_estop_button_and_shortcut_disarm_vehicle(window, qtbot):
+def test_no_devices_is_said_with_a_demo_offer(window, qtbot):
     w = window(StartOptions(sources=()))
     assert w.devices.empty_label.isVisible()  # no devices: said in the window, with a demo offer
     assert w.devices.demo_button.isVisible()
+
+
+def test_estop_button_and_shortcut_disarm_vehicle(window, qtbot):
+    from tests.widgets.parked_pilot import engage_and_arm, parked_factory
+
+    w = window(StartOptions(sources=()), core_factory=parked_factory)
     core = w.core
-    qtbot.waitUntil(lambda: core.snapshot().vehicle.link_up, timeout=3000)
-    core.arm()
-    qtbot.waitUntil(lambda: core.snapshot().vehicle.armed, timeout=4000)
+    engage_and_arm(core, qtbot)
     # Keys reach shortcuts only in the active window, and offscreen Qt activates nothing itself.
     w.activateWindow()
     qtbot.waitUntil(w.isActiveWindow, timeout=3000)
@@ -117,8 +121,7 @@ def test_estop_button_and_shortcut_disarm_vehicle(window, qtbot):
     # Reset, arm again, and this time use the button.
     w.banner.reset_button.click()
     qtbot.waitUntil(lambda: core.snapshot().safety_state is SafetyState.DISENGAGED, timeout=1000)
-    core.arm()
-    qtbot.waitUntil(lambda: core.snapshot().vehicle.armed, timeout=4000)
+    engage_and_arm(core, qtbot)
     w.banner.estop_button.click()
     qtbot.waitUntil(lambda: not core.snapshot().vehicle.armed, timeout=4000)
     assert core.snapshot().safety_state is SafetyState.ESTOP

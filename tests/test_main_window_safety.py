@@ -9,14 +9,17 @@ import pytest
 from app.core.types import SafetyState
 from app.main_window import ESTOP_SENT_TEXT, NO_CORE_STATE, MainWindow, StartOptions
 from app.settings import GuiSettings, load_settings
+from tests.widgets.parked_pilot import engage_and_arm, parked_factory
 
 
 @pytest.fixture
 def window(qtbot, tmp_path):
     windows = []
 
-    def make(options: StartOptions, settings: GuiSettings | None = None) -> MainWindow:
-        w = MainWindow(settings or GuiSettings(), options, settings_file=tmp_path / "s.json")
+    def make(options: StartOptions, settings: GuiSettings | None = None, **kwargs) -> MainWindow:
+        w = MainWindow(
+            settings or GuiSettings(), options, settings_file=tmp_path / "s.json", **kwargs
+        )
         qtbot.addWidget(w)
         w.show()
         assert w.start_core(), w.startup_label.text()
@@ -33,14 +36,13 @@ def status_text(w: MainWindow) -> str:
 
 
 def arm_and_wait(w: MainWindow, qtbot) -> None:
-    core = w.core
-    qtbot.waitUntil(lambda: core.snapshot().vehicle.link_up, timeout=5000)
-    assert core.arm().ok
-    qtbot.waitUntil(lambda: core.snapshot().control.armed, timeout=5000)
+    """Engage and arm through the authority (the parked pilot's sticks at rest)."""
+    engage_and_arm(w.core, qtbot)
+    qtbot.waitUntil(lambda: w.core.snapshot().control.armed, timeout=5000)
 
 
 def test_estop_says_sent_until_the_heartbeat_confirms_the_disarm(window, qtbot):
-    w = window(StartOptions(sources=()))
+    w = window(StartOptions(sources=()), core_factory=parked_factory)
     arm_and_wait(w, qtbot)
     shown: list[str] = []  # every status message (a vehicle STATUSTEXT may follow at once)
     w.statusBar().messageChanged.connect(shown.append)
@@ -111,7 +113,7 @@ def test_failed_reconnect_is_not_saved_and_says_why(window, qtbot, tmp_path, url
 
 def test_wizard_refused_while_armed_and_holds_the_controls_otherwise(window, qtbot):
     """Case 4: the wizard never flies the drone."""
-    w = window(StartOptions(sources=("demo",)))
+    w = window(StartOptions(sources=()), core_factory=parked_factory)
     core = w.core
     qtbot.waitUntil(lambda: len(core.snapshot().devices) == 3, timeout=5000)
     device_id = core.snapshot().devices[0].device_id
@@ -126,8 +128,8 @@ def test_wizard_refused_while_armed_and_holds_the_controls_otherwise(window, qtb
     control = core.snapshot().control
     assert control.calibration_hold == "wizard"
     assert core.engage().status == "refused"
-    qtbot.waitUntil(lambda: not w.banner.engage_button.isEnabled(), timeout=2000)
-    assert "calibration" in w.banner.engage_button.toolTip()
+    qtbot.waitUntil(lambda: "calibration" in w.banner.engage_button.toolTip(), timeout=2000)
+    assert not w.banner.engage_button.isEnabled()
     w.wizard.reject()
     qtbot.waitUntil(lambda: core.snapshot().control.calibration_hold == "", timeout=2000)
     assert core.snapshot().safety_state is SafetyState.DISENGAGED
@@ -139,6 +141,8 @@ def test_fly_is_one_shot_disengage_stands(window, qtbot):
     core = w.core
     qtbot.waitUntil(lambda: core.snapshot().safety_state is SafetyState.ENGAGED, timeout=10000)
     qtbot.waitUntil(lambda: w.banner.disengage_button.isEnabled(), timeout=2000)
+    # The arm goes out once the sticks streamed 0.5 s and the mode was answered (issue 19).
+    qtbot.waitUntil(lambda: core.safety.arms_sent == 1, timeout=10000)
     w.banner.disengage_button.click()
     qtbot.wait(1500)
     assert core.snapshot().safety_state is SafetyState.DISENGAGED
@@ -146,18 +150,23 @@ def test_fly_is_one_shot_disengage_stands(window, qtbot):
 
 
 def test_arm_and_engage_disabled_with_the_reason_while_a_device_is_lost(window, qtbot):
-    """Case 11 in the GUI: Arm is not clickable with the stick lost; the tooltip says why."""
-    w = window(StartOptions(sources=("demo",)))
+    """Case 11 in the GUI: Arm is not clickable with the stick lost; the tooltip says why.
+    (Arm needs the engagement since issue 19/20: disengaged, it says "engage first".)"""
+    w = window(StartOptions(sources=()), core_factory=parked_factory)
     core = w.core
     qtbot.waitUntil(lambda: len(core.snapshot().devices) == 3, timeout=5000)
-    qtbot.waitUntil(lambda: w.banner.arm_button.isEnabled(), timeout=5000)
+    qtbot.waitUntil(lambda: core.snapshot().vehicle.link_up, timeout=5000)
+    qtbot.waitUntil(lambda: "engage first" in w.banner.arm_button.toolTip(), timeout=5000)
+    assert not w.banner.arm_button.isEnabled()
     core.safety.device_lost("demo:stick", "stick")
-    qtbot.waitUntil(lambda: not w.banner.arm_button.isEnabled(), timeout=2000)
-    assert w.banner.arm_button.toolTip() == "stick lost, reconnect it"
+    qtbot.waitUntil(
+        lambda: w.banner.engage_button.toolTip() == "stick lost, reconnect it", timeout=2000
+    )
     assert not w.banner.engage_button.isEnabled()
-    assert w.banner.engage_button.toolTip() == "stick lost, reconnect it"
+    assert not w.banner.arm_button.isEnabled()
     for _ in range(5):  # stays so: the banner's own refresh does not re-enable it
         qtbot.wait(50)
         assert not w.banner.arm_button.isEnabled()
     core.safety.device_fresh("demo:stick")
-    qtbot.waitUntil(lambda: w.banner.arm_button.isEnabled(), timeout=2000)
+    qtbot.waitUntil(lambda: "engage first" in w.banner.arm_button.toolTip(), timeout=2000)
+    qtbot.waitUntil(lambda: core.engage().ok and w.banner.arm_button.isEnabled(), timeout=5000)

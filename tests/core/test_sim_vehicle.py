@@ -675,8 +675,10 @@ def test_an_arm_or_disarm_is_in_a_heartbeat_at_once_not_at_the_next_1_hz_one(sim
         t0 = time.monotonic()
         found = gcs.collect(
             0.9,
-            until=lambda m, flag=flag: m.get_type() == "HEARTBEAT"
-            and bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) == flag,
+            until=lambda m, flag=flag: (
+                m.get_type() == "HEARTBEAT"
+                and bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) == flag
+            ),
         )
         beats = [
             m

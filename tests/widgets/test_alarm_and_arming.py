@@ -18,6 +18,7 @@ from app.main_window import MainWindow, StartOptions
 from app.settings import GuiSettings, load_settings
 from app.widgets.hold_button import HoldButton
 from app.widgets.state_banner import ACK_SHORTCUT, StateBanner
+from tests.widgets.parked_pilot import engage_and_arm, parked_factory
 
 
 class FakePlayer:
@@ -228,7 +229,9 @@ def test_arm_needs_a_hold_by_button_and_by_key(cockpit, qtbot):
     w = cockpit(alarm_player=FakePlayer())
     arms = []
     w.core.arm = lambda: arms.append(time.monotonic())
-    w.banner.set_state("DISENGAGED", "", armed=False)
+    # The authority allows it (its word normally comes with each refresh: held here).
+    w.timer.stop()
+    w.banner.set_arm_status(True, "")
     activate(qtbot, w)
     QTest.mouseClick(w.banner.arm_button, Qt.MouseButton.LeftButton)
     QTest.keyClick(w, Qt.Key.Key_F7)  # a tap of the key is no hold either
@@ -299,11 +302,9 @@ def test_link_lost_while_armed_raises_the_alarm(cockpit, qtbot):
     """The real core: arm the built-in vehicle, then it goes silent; the link timeout in the
     core's state raises the alarm (LINK LOST, or FAILSAFE if the arbiter steps in first)."""
     player = FakePlayer()
-    w = cockpit(alarm_player=player)
+    w = cockpit(alarm_player=player, core_factory=parked_factory)
     core = w.core
-    qtbot.waitUntil(lambda: core.snapshot().vehicle.link_up, timeout=5000)
-    core.arm()
-    qtbot.waitUntil(lambda: core.snapshot().vehicle.armed, timeout=5000)
+    engage_and_arm(core, qtbot)
     assert w.banner.alarm() == "" and player.plays == 0
     core.sim_vehicle.stop()
     qtbot.waitUntil(lambda: w.banner.alarm() in ("LINK LOST", "FAILSAFE"), timeout=15000)
