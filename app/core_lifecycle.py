@@ -234,7 +234,9 @@ class CoreLifecycle:
 
     def stop_demo(self) -> None:
         """Stop the demo pilot flying the built-in vehicle: back to the remembered devices (the
-        built-in vehicle restarts on the ground with the new core)."""
+        built-in vehicle restarts on the ground with the new core). The operator said no to
+        the demo: a bare start's fallback does not fly it again."""
+        self.w.options = replace(self.w.options, demo_fallback=False)
         self.rescan()
 
     def _start_first_that_works(self, config: Any) -> tuple[Any | None, Any, list[tuple]]:

@@ -26,6 +26,9 @@ from app.widgets.state_banner import (
     DISENGAGE_SHORTCUT,
     ENGAGE_SHORTCUT,
     ESTOP_SHORTCUT,
+    ESTOP_WORDS,
+    HOLD_SHORTCUT,
+    LAND_SHORTCUT,
 )
 
 HELP_SHORTCUT = "F1"
@@ -40,7 +43,15 @@ class Shortcut:
 
 
 SHORTCUTS: tuple[Shortcut, ...] = (
-    Shortcut(ESTOP_SHORTCUT, "E-STOP: stop commands, disarm, park the platform", "every window"),
+    Shortcut(
+        ESTOP_SHORTCUT,
+        f"E-STOP {ESTOP_WORDS}: stop commands, disarm in the air too, park the platform",
+        "every window",
+    ),
+    Shortcut(
+        LAND_SHORTCUT, "Land: the autopilot's own landing mode (not a fall)", "cockpit window"
+    ),
+    Shortcut(HOLD_SHORTCUT, "Hold: the autopilot holds its position", "cockpit window"),
     Shortcut(ENGAGE_SHORTCUT, "Engage (controls must be neutral)", "cockpit window"),
     Shortcut(DISENGAGE_SHORTCUT, "Disengage", "cockpit window"),
     Shortcut(ARM_SHORTCUT, "Arm the vehicle", "cockpit window", "hold 1 s"),
