@@ -49,6 +49,8 @@ DEMO_REAL_LINK_TEXT = (
     "The demo pilot's sticks go to a real vehicle link: it never engages or arms by itself "
     "there — Engage and Arm by hand, or clear the MAVLink connection for the built-in vehicle."
 )
+# A core just started has no input loop for a moment: not "dead" within this grace.
+CORE_START_GRACE_S = 2.0
 ARMED_REFUSAL = "the vehicle is armed — land and disarm first (the running link stays up)"
 
 
@@ -302,15 +304,14 @@ class CoreLifecycle:
 
     # ------------------------------------------------------------------ operator requests
     def vehicle_armed(self) -> bool:
-        """The running core's vehicle is armed as its last heartbeat said (a stale "armed"
-        counts: the vehicle may still be flying)."""
+        """The running core flies an armed vehicle: its heartbeat says armed on a link that is
+        up, and its input loop runs. A lost link or a dead core flies nothing any more, and a
+        new connection may be the only way back to the vehicle: then a restart is allowed."""
         core = self.core
-        if core is None:
+        if core is None or not self.alive(core, CORE_START_GRACE_S):
             return False
-        try:
-            return bool(core.snapshot().vehicle.armed)
-        except Exception:  # a core torn down meanwhile has no vehicle to fly
-            return False
+        vehicle = core.snapshot().vehicle
+        return bool(vehicle.armed and vehicle.link_up)
 
     def restart_refusal(self, what: str, *, builtin_ok: bool) -> str:
         """Why restarting the core now is refused ("" = it may): while the vehicle is armed.

@@ -37,6 +37,7 @@ from PySide6.QtWidgets import (
 from app.core import xdg
 from app.core.types import ROLES
 from app.core_lifecycle import (
+    CORE_START_GRACE_S,
     DEMO_MODE_TEXT,
     CoreLifecycle,
     StartOptions,
@@ -89,8 +90,6 @@ STATUS_MESSAGE_MS = 8000
 MINIMUM_SIZE = (1024, 600)  # a 7" cockpit panel
 ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
 NO_CORE_STATE = "NO CONTROL CORE"
-# A core just started has no input loop for a moment: not "dead" within this grace.
-CORE_START_GRACE_S = 2.0
 ESTOP_SENT_TEXT = "E-STOP sent: waiting for the vehicle to confirm disarm"
 BLANK = "—"
 
@@ -803,6 +802,7 @@ class MainWindow(QMainWindow):
             core.safety.disengage("input loop stopped")
         self.banner.set_state(NO_CORE_STATE, f"No stick commands are sent: {why}", armed=None)
         self.banner.set_arm_status(False, "no control core")
+        self.vehicle_status.setText("vehicle: none (no control core)")
         for button in (self.banner.disarm_button,):
             if button.isEnabled():
                 button.setEnabled(False)

@@ -207,6 +207,19 @@ def test_apply_is_refused_while_armed_and_the_field_shows_the_running_link(windo
     assert w.core.snapshot().safety_state is SafetyState.ENGAGED  # nothing dropped
 
 
+def test_apply_is_allowed_once_the_armed_vehicle_is_no_longer_heard(window, qtbot):
+    """A lost link flies nothing: a new connection may be the only way back to the vehicle."""
+    w = window(StartOptions(sources=()), core_factory=parked_factory)
+    engage_and_arm(w.core, qtbot)
+    before = w.core
+    before.sim_vehicle.stop()
+    qtbot.waitUntil(lambda: not before.snapshot().vehicle.link_up, timeout=10000)
+    assert before.snapshot().vehicle.armed  # stale, as last heard
+    w.connections.send_mode.setCurrentText("fixed")
+    w.connections.apply_button.click()
+    assert w.core is not before and "(saved)" in w.connections.status.text()
+
+
 def test_a_rejected_url_reverts_the_field_and_enter_applies(window, qtbot):
     w = window(StartOptions(sources=()))
     before = w.core
