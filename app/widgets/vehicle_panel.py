@@ -168,7 +168,8 @@ class VehiclePanel(QWidget):
         picked = self.choice.currentData()
         self.choice.blockSignals(True)
         self.choice.clear()
-        self.choice.addItem(AUTOMATIC, None)
+        flying = f" (system {v.system_id})" if v.link_up and v.system_id else ""
+        self.choice.addItem(AUTOMATIC + flying, None)
         for system_id, autopilot, mav_type, armed in heard:
             flown = " (flown)" if v.link_up and system_id == v.system_id else ""
             words = vehicle_words(system_id, autopilot, mav_type, armed)
