@@ -12,7 +12,13 @@ engine uses; no sockets, fake clock, so it is fast). After every step it checks:
 - nothing at all is submitted to the link while the e-stop is latched;
 - force-disarm keeps going while latched, the link up and the vehicle's heartbeat not yet
   showing it disarmed; "vehicle disarmed" is said only when a heartbeat since the e-stop did;
-- the snapshot equals the core's state.
+- the snapshot equals the core's state;
+- no stick frame ever goes to a vehicle the operator did not engage with: vehicle changes
+  (another system id, the same one from a new address, a reboot: a new `VehicleState.epoch`)
+  end the engagement, and every frame submitted since an engage is for that engage's vehicle;
+- an arm goes out only while engaged, with the throttle at zero, to a disarmed vehicle that
+  does not say it is not ready (SYS_STATUS pre-arm bit), and at most once per request plus one
+  per TEMPORARILY_REJECTED answer.
 """
 
 from __future__ import annotations
@@ -58,7 +64,14 @@ class ScriptedVehicleLink:
         self.actually_armed = False
         self.link_up = True
         self.drop_force_disarms = 0  # the next n force-disarms are lost on the way
-        self._state = VehicleState(link_up=True, system_id=1, component_id=1, mode="POSCTL")
+        self.epoch = 1
+        self.submit_epochs: list[int] = []
+        self.refuse_arms = False  # answer TEMPORARILY_REJECTED ("not ready yet")
+        self.temporary_rejections = 0
+        self.on_arm = lambda: None  # the model's checks at the moment an arm goes out
+        self._state = VehicleState(
+            link_up=True, system_id=1, component_id=1, mode="POSCTL", epoch=1, autopilot="px4"
+        )
         self._last_hb = 0
         self.heartbeat()
 
@@ -76,13 +89,14 @@ class ScriptedVehicleLink:
         elif not self.link_up and self._state.link_up:
             self._state = replace(self._state, link_up=False)
 
-    def ack(self, name: str, ok: bool, text: str) -> None:
+    def ack(self, name: str, ok: bool, text: str, result: int | None = None) -> None:
         """An ack the real link might report (for us, another GCS, or spoofed)."""
-        self._events("command_result", (name, CommandResult(ok, text)))
+        self._events("command_result", (name, CommandResult(ok, text, result)))
 
     # -- what the engine calls -----------------------------------------------------------
     def submit(self, frame: ControlFrame, epoch: int | None = None) -> None:
         self.submits += 1
+        self.submit_epochs.append(self.epoch)  # which vehicle it would reach
 
     def stop_sending(self) -> None:
         pass
@@ -96,8 +110,27 @@ class ScriptedVehicleLink:
 
     def arm(self) -> None:
         self.arms += 1
-        if self.link_up:
-            self.actually_armed = True
+        self.on_arm()
+        if not self.link_up:
+            return
+        if self.refuse_arms:
+            self.temporary_rejections += 1
+            self.ack("arm", False, "arming temporarily rejected: not ready", result=1)
+            return
+        self.actually_armed = True
+        self.ack("arm", True, "arming accepted", result=0)
+
+    def change_vehicle(self, reason: str, system_id: int, armed: bool) -> None:
+        """Another vehicle, or this one rebooted / from a new address: a new epoch."""
+        self.epoch += 1
+        self.actually_armed = armed
+        self._state = replace(
+            self._state, epoch=self.epoch, change_reason=reason, system_id=system_id
+        )
+        self.heartbeat()
+
+    def set_ready(self, prearm: bool | None) -> None:
+        self._state = replace(self._state, prearm_ok=prearm)
 
     def disarm(self, force: bool = False) -> None:
         self.disarms += 1
@@ -145,7 +178,19 @@ class CockpitModel(RuleBasedStateMachine):
         self.stick = {"roll": 0.0, "throttle": 0.0}
         self.lost = False
         self.wizard = False
+        self.engaged_epoch = 0
+        self.submit_mark = 0
+        self.link.on_arm = self.check_arm
         self.run(50)
+
+    def check_arm(self) -> None:
+        """At the moment an arm goes out (called from the fake link's arm())."""
+        assert self.core.safety.state is SafetyState.ENGAGED, "arm sent while not engaged"
+        last = self.core.safety._last_frame
+        assert last is not None and last.throttle <= 0.05, "arm sent with the throttle up"
+        v = self.link.vehicle()
+        assert v.prearm_ok is not False, "arm sent before the vehicle said it was ready"
+        assert v.epoch == self.core.safety.engaged_epoch, "arm sent to another vehicle"
 
     # -- time passing: the input thread's rounds, the vehicle's heartbeats -----------------
     def run(self, ms: int) -> None:
@@ -163,6 +208,8 @@ class CockpitModel(RuleBasedStateMachine):
         state = self.core.safety.state
         if state is SafetyState.ENGAGED and self.prev_state is not SafetyState.ENGAGED:
             assert self.may_engage, "engaged without an engage request since the last stop"
+            self.engaged_epoch = self.link.epoch
+            self.submit_mark = len(self.link.submit_epochs)
         if self.prev_state is SafetyState.ENGAGED and state is not SafetyState.ENGAGED:
             self.may_engage = False
         if state is SafetyState.ENGAGED and self.auto:
@@ -278,6 +325,25 @@ class CockpitModel(RuleBasedStateMachine):
     def force_disarms_get_lost(self, n: int) -> None:
         self.link.drop_force_disarms = n
 
+    @rule(
+        reason=st.sampled_from(["restarted", "new address", "other system"]),
+        armed=st.booleans(),
+    )
+    def vehicle_changes(self, reason: str, armed: bool) -> None:
+        """Another vehicle takes the link, or ours rebooted / speaks from a new address."""
+        system_id = 2 if reason == "other system" and self.link.vehicle().system_id == 1 else 1
+        self.link.change_vehicle(reason, system_id, armed and self.link.link_up)
+        self.run(20)
+
+    @rule(prearm=st.sampled_from([None, False, True]))
+    def vehicle_readiness(self, prearm: bool | None) -> None:
+        """SYS_STATUS: pre-arm checks failing, passing, or not reported."""
+        self.link.set_ready(prearm)
+
+    @rule(refuse=st.booleans())
+    def vehicle_says_not_yet(self, refuse: bool) -> None:
+        self.link.refuse_arms = refuse
+
     @rule()
     def link_lost(self) -> None:
         self.link.link_up = False
@@ -291,7 +357,17 @@ class CockpitModel(RuleBasedStateMachine):
     @invariant()
     def arms_sent_at_most_requests(self) -> None:
         limit = self.arm_requests + (1 if self.core.config.auto_arm else 0)
+        limit += self.link.temporary_rejections  # each "not yet" is retried (1 Hz, bounded)
         assert self.link.arms <= limit, (self.link.arms, limit)
+
+    @invariant()
+    def no_stick_frame_to_a_vehicle_not_engaged_with(self) -> None:
+        since = self.link.submit_epochs[self.submit_mark :]
+        assert all(epoch == self.engaged_epoch for epoch in since), (
+            "a stick frame went to a vehicle the operator did not engage with",
+            self.engaged_epoch,
+            set(since),
+        )
 
     @invariant()
     def nothing_sent_while_estopped(self) -> None:
