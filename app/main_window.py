@@ -59,6 +59,7 @@ from app.widgets.state_banner import (
     DISENGAGE_SHORTCUT,
     ENGAGE_SHORTCUT,
     ESTOP_SHORTCUT,
+    ESTOP_WORDS,
     HOLD_SHORTCUT,
     LAND_SHORTCUT,
     StateBanner,
@@ -279,7 +280,9 @@ class MainWindow(QMainWindow):
             window_shortcut,
         )
 
-        self.estop_action = application_shortcut(self, "E-STOP", ESTOP_SHORTCUT, self.estop)
+        self.estop_action = application_shortcut(
+            self, f"E-STOP — {ESTOP_WORDS}", ESTOP_SHORTCUT, self.estop
+        )
         self.ack_action = application_shortcut(
             self, "Acknowledge alarm", ACK_SHORTCUT, lambda: self.acknowledge_alarm()
         )

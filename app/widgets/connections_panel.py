@@ -154,6 +154,7 @@ class ConnectionsPanel(QWidget):
         self.apply_button.clicked.connect(self._apply)
         for field in (self.url, self.signing_key, self.motion_out, self.motion_config):
             field.returnPressed.connect(self._apply)
+        self.connect_mode.lineEdit().returnPressed.connect(self._apply)
         self.status = MessageLabel(STATUS_LINES)
         self.status.setObjectName("connectionStatus")
         form = QFormLayout()

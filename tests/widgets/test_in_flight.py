@@ -295,6 +295,11 @@ def test_every_estop_text_says_it_kills_the_motors(qtbot):
     assert {s.key for s in SHORTCUTS} >= {LAND_SHORTCUT, HOLD_SHORTCUT}
 
 
+def test_the_estop_menu_entry_says_it_too(window, qtbot):
+    w = window(StartOptions(sources=()))
+    assert ESTOP_WORDS in w.estop_action.text()
+
+
 def test_land_and_hold_buttons_and_keys_ask_the_core(window, qtbot):
     w = window(StartOptions(sources=()))
     calls = []
