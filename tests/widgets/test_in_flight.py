@@ -426,3 +426,14 @@ def test_the_vehicle_choice_is_refused_while_engaged(window, qtbot):
     w.vehicle.vehicle_chosen.emit(7)
     assert "refused" in w.statusBar().currentMessage()
     assert w.core.config.target_system is None
+
+
+def test_a_silent_vehicle_greys_the_window_and_the_banner_asks(window, qtbot):
+    w = window(StartOptions(sources=()), core_factory=parked_factory)
+    engage_and_arm(w.core, qtbot)
+    qtbot.waitUntil(lambda: w.vehicle.stale_values() == [], timeout=3000)
+    w.core.sim_vehicle.stop()
+    qtbot.waitUntil(lambda: "altitude" in w.vehicle.stale_values(), timeout=5000)
+    assert "last heard" in w.vehicle.stale_label.text()
+    qtbot.waitUntil(lambda: w.banner.state_text().endswith("ARMED?"), timeout=8000)
+    assert "last heard" in w.banner.state_label.toolTip()
