@@ -93,6 +93,17 @@ ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
 NO_CORE_STATE = "NO CONTROL CORE"
 ESTOP_SENT_TEXT = "E-STOP sent: waiting for the vehicle to confirm disarm"
 BLANK = "—"
+# The core's vehicle events (issue 19) said in the status bar, with a prefix where the text
+# alone would not say what happened.
+VEHICLE_EVENTS = {
+    "vehicle_changed": "vehicle changed",
+    "arm_requested": "",
+    "arm_refused": "arm refused",
+    "armed": "",
+    "vehicle_disarmed": "",
+    "failsafe": "",
+    "failsafe_end": "",
+}
 
 
 class CoreEvents(QObject):
@@ -552,6 +563,14 @@ class MainWindow(QMainWindow):
                 f"{getattr(old, 'value', old)} → {getattr(new, 'value', new)}: {reason}",
                 STATUS_MESSAGE_MS,
             )
+        elif kind in VEHICLE_EVENTS:
+            if self._estop_pending_note:
+                return  # the e-stop's own confirmation comes first
+            text = str(payload)
+            prefix = VEHICLE_EVENTS[kind]
+            if prefix and not text.lower().startswith(prefix):
+                text = f"{prefix}: {text}"
+            self.statusBar().showMessage(text, STATUS_MESSAGE_MS)
         elif kind == "device":
             info = getattr(payload, "info", None)
             name = info.identity.name if info is not None else getattr(payload, "device_id", "")

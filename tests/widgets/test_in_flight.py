@@ -437,3 +437,13 @@ def test_a_silent_vehicle_greys_the_window_and_the_banner_asks(window, qtbot):
     assert "last heard" in w.vehicle.stale_label.text()
     qtbot.waitUntil(lambda: w.banner.state_text().endswith("ARMED?"), timeout=8000)
     assert "last heard" in w.banner.state_label.toolTip()
+
+
+def test_the_cores_vehicle_events_are_said(window, qtbot):
+    w = window(StartOptions(sources=()))
+    w._on_core_event("vehicle_changed", "system 1 → 2 at 127.0.0.1:18571")
+    assert w.statusBar().currentMessage() == "vehicle changed: system 1 → 2 at 127.0.0.1:18571"
+    w._on_core_event("arm_refused", "temporarily rejected: PreArm: not ready")
+    assert w.statusBar().currentMessage() == "arm refused: temporarily rejected: PreArm: not ready"
+    w._on_core_event("failsafe_end", "failsafe over: landed")
+    assert w.statusBar().currentMessage() == "failsafe over: landed"
