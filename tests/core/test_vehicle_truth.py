@@ -5,6 +5,7 @@ tests/core/control/test_readiness.py (docs/safety.md, hazard table)."""
 
 from __future__ import annotations
 
+import threading
 import time
 
 import pytest
@@ -12,10 +13,12 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 
 from app.commands.bridge import _vehicle_text
 from app.core.engine import CockpitCore, CoreConfig, free_udp_port
+from app.core.input.evdev_source import EvdevSource
 from app.core.link import MavlinkLink
 from app.core.link.commands import CommandQueue
 from app.core.sim.vehicle import SimVehicle
-from app.core.types import SafetyState, VehicleState
+from app.core.types import EV_ABS, EV_SYN, SYN_REPORT, SafetyState, VehicleState
+from tests.core.evdev_fakes import fake_stick
 from tests.core.vehicle_double import VehicleDouble
 
 PREARM = 0x10000000
@@ -32,22 +35,45 @@ def wait_until(predicate, timeout: float, step: float = 0.01) -> bool:
 
 
 class Core:
-    """A running CockpitCore flown by the demo pilot (sticks at rest, throttle closed for the
-    first 5 s), with its events recorded."""
+    """A running CockpitCore with its events recorded, flown by the demo pilot (sticks at rest,
+    throttle closed for the first 5 s) or, `still=True`, by a stick left at rest (an Extreme
+    3D Pro-like fake evdev device, throttle closed) for tests that take longer than that."""
 
-    def __init__(self, **config) -> None:
+    def __init__(self, *, still: bool = False, **config) -> None:
         self.events: list[tuple[str, object]] = []
-        self.core = CockpitCore(CoreConfig(sources=["demo"], **config))
+        self.core = CockpitCore(CoreConfig(sources=[] if still else ["demo"], **config))
         self.core.add_listener(lambda kind, payload: self.events.append((kind, payload)))
         self.core.start()
-        import threading
-
+        self.stick = None
+        if still:
+            # Extreme 3D Pro: raw 255 on ABS_THROTTLE is throttle closed (its profile inverts).
+            self.stick = fake_stick(
+                axes={
+                    0: (0, 1023, 3, 63, 512),
+                    1: (0, 1023, 3, 63, 512),
+                    5: (0, 255, 0, 15, 128),
+                    6: (0, 255, 0, 15, 255),
+                }
+            )
+            self.core.add_source(EvdevSource(self.stick))
+            self.rest()
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self.core.run_input, args=(self.stop,))
         self.thread.start()
 
     def kinds(self) -> list[str]:
         return [kind for kind, _p in self.events]
+
+    def rest(self) -> None:
+        """One report of the stick at rest (centred, throttle closed)."""
+        assert self.stick is not None
+        self.stick.send(
+            (EV_ABS, 0, 512),
+            (EV_ABS, 1, 512),
+            (EV_ABS, 5, 128),
+            (EV_ABS, 6, 255),
+            (EV_SYN, SYN_REPORT, 0),
+        )
 
     def close(self) -> None:
         self.stop.set()
@@ -134,7 +160,7 @@ def test_target_system_flies_the_chosen_vehicle_and_never_addresses_the_other():
 # ---------------------------------------------------------------- 19.4: a restart
 def test_a_restarted_vehicle_from_a_new_address_is_not_flown_until_engaged_again():
     port = free_udp_port()
-    c = Core(mavlink=f"udpin:127.0.0.1:{port}", auto_engage=True)
+    c = Core(mavlink=f"udpin:127.0.0.1:{port}", auto_engage=True, still=True)
     first = to_us(port, system_id=1)
     again = None
     try:
@@ -151,6 +177,7 @@ def test_a_restarted_vehicle_from_a_new_address_is_not_flown_until_engaged_again
         assert wait_until(lambda: len(again.of_type("HEARTBEAT")) >= beats + 2, 5.0)
         assert again.of_type("MANUAL_CONTROL") == [], "sticks to a vehicle nobody engaged with"
         # The operator engages anew (neutral check): now it is flown.
+        c.rest()
         c.core.engage()
         assert wait_until(lambda: c.core.safety.state is SafetyState.ENGAGED, 3.0)
         assert wait_until(lambda: len(again.of_type("MANUAL_CONTROL")) > 0, 3.0)

@@ -86,6 +86,15 @@ _STREAMING_NS = 2_000_000_000  # telemetry this close before its last message: i
 _LAST_MESSAGE_STEP_NS = 50_000_000  # VehicleState.t_last_message_ns is this exact, at worst
 HEARD_VEHICLES_KEEP_NS = 30_000_000_000  # a vehicle silent this long leaves the list
 HEARTBEAT_PERIOD_S = 1.0
+# ArduPilot sends no telemetry on a link until asked: its status (SYS_STATUS, whose pre-arm bit
+# the authority waits on before arming), position, attitude and VFR_HUD, at these rates (Hz).
+ARDUPILOT_STREAMS = (
+    (mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS, 2),
+    (mavlink2.MAV_DATA_STREAM_POSITION, 5),
+    (mavlink2.MAV_DATA_STREAM_EXTRA1, 10),
+    (mavlink2.MAV_DATA_STREAM_EXTRA2, 5),
+    (mavlink2.MAV_DATA_STREAM_EXTRA3, 2),
+)
 # MANUAL_CONTROL target before any vehicle heartbeat (ArduPilot/PX4 default; --target-system
 # when given). The safety authority sends no sticks before a vehicle is known; only direct use
 # of the link does. A target of 0 (broadcast) is never used: a vehicle's id is never 0.
@@ -697,6 +706,8 @@ class MavlinkLink:
         if change:
             self._initial_mode_asked = False  # asked again of the new vehicle
             self._after_change(change, dropped)
+        if (came_up or change) and state.autopilot == "ardupilot":
+            self._request_streams()
         if came_up:
             self._emit("link_up", state)
         if (came_up or change) and self.initial_mode and not self._initial_mode_asked:
@@ -704,6 +715,14 @@ class MavlinkLink:
             self._ask_initial_mode(state)
         if not state.armed:
             self._commands.on_disarmed(now)
+
+    def _request_streams(self) -> None:
+        """Ask an ArduPilot vehicle for its telemetry (REQUEST_DATA_STREAM, as MAVProxy does)."""
+        for stream, rate_hz in ARDUPILOT_STREAMS:
+            msg = self._mav.request_data_stream_encode(
+                self._target[0], self._target[1], stream, rate_hz, 1
+            )
+            self._send_other(msg)
 
     def _note_heard(
         self, msg: Any, src: int, comp: int, addr: tuple[str, int] | None, now: int
