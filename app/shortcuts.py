@@ -45,7 +45,7 @@ class Shortcut:
 SHORTCUTS: tuple[Shortcut, ...] = (
     Shortcut(
         ESTOP_SHORTCUT,
-        f"E-STOP {ESTOP_WORDS}: stop commands, disarm in the air too, park the platform",
+        f"E-STOP — {ESTOP_WORDS}",
         "every window",
     ),
     Shortcut(
