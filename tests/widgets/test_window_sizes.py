@@ -104,6 +104,16 @@ def test_nothing_cut_or_overlapping(flying_window, qtbot, size):
         QApplication.processEvents()
         problems += [f"[alarm {alarm}] {p}" for p in text_problems(w.banner)]
     w.banner.set_alarm("", acknowledged=False)
+    # Both facts on the banner, in their longest words, fit every layout (issue 20 item 2).
+    for state, armed, note in (
+        ("DISENGAGED", False, "no heartbeat heard yet"),
+        ("FAILSAFE", True, "last heard 12 s ago"),
+        ("ENGAGED", True, ""),
+        ("NO CONTROL CORE", None, ""),
+    ):
+        w.banner.set_state(state, "", armed=armed, armed_note=note)
+        QApplication.processEvents()
+        problems += [f"[state {state}] {p}" for p in text_problems(w.banner)]
     # The longest words the message areas are given, shown whole in their reserved lines.
     for reason in LONG_REASONS:
         w.banner.set_state("DISENGAGED", reason, armed=False)
