@@ -223,3 +223,31 @@ def test_the_check_finds_cut_text_and_overlap(flying_window, qtbot):
     finally:
         layout.setSizeConstraint(QLayout.SizeConstraint.SetDefaultConstraint)
         w.setMinimumSize(1024, 600)
+
+
+def test_the_combo_and_message_checks_find_what_is_cut(qtbot):
+    """Not vacuous: a combo narrower than its text and a message longer than its area are
+    reported; the same at a fitting size are not."""
+    from PySide6.QtWidgets import QComboBox, QVBoxLayout, QWidget
+
+    from app.widgets.value_label import MessageLabel
+
+    page = QWidget()
+    qtbot.addWidget(page)
+    column = QVBoxLayout(page)
+    combo = QComboBox()
+    combo.addItem("system 2 · ardupilot fixed wing · disarmed")
+    message = MessageLabel(1)
+    message.set_message("not applied: " + "the port is taken by another program " * 4)
+    column.addWidget(combo)
+    column.addWidget(message)
+    combo.setFixedWidth(90)  # as a squeezed layout would leave it
+    page.resize(120, 120)
+    page.show()
+    QApplication.processEvents()
+    assert any("combo text cut" in p for p in combo_problems(page))
+    assert any("message cut" in p for p in message_problems(page))
+    combo.setFixedWidth(600)
+    page.resize(2400, 120)
+    QApplication.processEvents()
+    assert combo_problems(page) == [] and message_problems(page) == []
