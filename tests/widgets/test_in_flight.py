@@ -249,6 +249,19 @@ def test_a_new_link_starts_before_the_old_one_stops(window, qtbot):
     assert w.core.config.mavlink == url and "(saved)" in w.connections.status.text()
 
 
+def test_a_change_on_the_same_endpoint_stops_the_old_link_first(window, qtbot):
+    """The same udpin port cannot be bound twice (the link makes it exclusive): the old core
+    is stopped first, then the new one takes the port."""
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
+    w = window(StartOptions(sources=()), GuiSettings(mavlink=url))
+    before = w.core
+    w.connections.send_mode.setCurrentText("fixed")
+    w.connections.apply_button.click()
+    assert w.core is not before and not before.running
+    assert w.core.config.mavlink == url and w.core.config.send_mode == "fixed"
+    assert "(saved)" in w.connections.status.text(), w.connections.status.text()
+
+
 def test_a_connection_that_fails_keeps_the_running_one(window, qtbot):
     w = window(StartOptions(sources=()), core_factory=parked_factory)
     before = w.core
