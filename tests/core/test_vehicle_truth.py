@@ -393,3 +393,67 @@ def test_land_and_hold_ask_the_autopilots_own_modes_through_the_authority(reques
         assert wrong.status == "refused" and "POSCTL" in wrong.reason
     finally:
         c.close()
+
+
+# ---------------------------------------------------------------- the vehicle choice
+def test_the_operator_chooses_another_vehicle_only_while_disengaged():
+    port = free_udp_port()
+    c = Core(mavlink=f"udpin:127.0.0.1:{port}", still=True)
+    one = to_us(port, system_id=1)
+    two = None
+    try:
+        assert wait_until(lambda: c.core.link.vehicle().system_id == 1, 5.0)
+        two = to_us(port, system_id=2)
+        assert wait_until(lambda: c.core.snapshot().control.other_vehicles == 1, 3.0)
+        c.rest()
+        c.core.engage()
+        assert wait_until(lambda: c.core.safety.state is SafetyState.ENGAGED, 3.0)
+        refused = c.core.select_vehicle(2)
+        assert refused.status == "refused" and "disengage" in refused.reason
+        c.core.disengage()
+        epoch = c.core.link.vehicle().epoch
+        chosen = c.core.select_vehicle(2)
+        assert chosen.ok and "system 2" in chosen.reason, chosen.reason
+        v = c.core.link.vehicle()
+        assert v.system_id == 2 and v.epoch == epoch + 1
+        c.rest()
+        c.core.engage()
+        assert wait_until(lambda: c.core.safety.state is SafetyState.ENGAGED, 3.0)
+        assert wait_until(lambda: len(two.of_type("MANUAL_CONTROL")) > 3, 3.0)
+        assert all(msg.target == 2 for msg in two.of_type("MANUAL_CONTROL"))
+    finally:
+        c.close()
+        one.close()
+        if two is not None:
+            two.close()
+
+
+def test_an_ardupilot_vehicle_is_asked_for_its_telemetry_so_its_readiness_is_seen():
+    vehicle = VehicleDouble(
+        heartbeat_period=0.2, autopilot=m.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode=1
+    )
+    link = MavlinkLink(f"udpout:127.0.0.1:{vehicle.port}").start()
+    try:
+        assert wait_until(lambda: len(vehicle.of_type("REQUEST_DATA_STREAM")) >= 5, 5.0)
+        streams = {msg.req_stream_id for msg in vehicle.of_type("REQUEST_DATA_STREAM")}
+        assert m.MAV_DATA_STREAM_EXTENDED_STATUS in streams  # SYS_STATUS: the pre-arm bit
+        assert all(
+            msg.target_system == 1 and msg.start_stop == 1
+            for msg in vehicle.of_type("REQUEST_DATA_STREAM")
+        )
+        health = 0x2F  # sensors healthy, pre-arm checks not passed yet
+        vehicle.send(
+            vehicle.mav.sys_status_encode(
+                0x2F | PREARM, 0x2F | PREARM, health, 500, 12000, 100, 90, 0, 0, 0, 0, 0, 0
+            )
+        )
+        assert wait_until(lambda: link.vehicle().prearm_ok is False, 2.0)
+        vehicle.send(
+            vehicle.mav.sys_status_encode(
+                0x2F | PREARM, 0x2F | PREARM, health | PREARM, 500, 12000, 100, 90, 0, 0, 0, 0, 0, 0
+            )
+        )
+        assert wait_until(lambda: link.vehicle().prearm_ok is True, 2.0)
+    finally:
+        link.close()
+        vehicle.close()

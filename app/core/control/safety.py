@@ -1302,11 +1302,12 @@ class SafetyArbiter:
             )
         if self._auto_arm and self.config.demo_loop:
             return (
-                "arms on the first engage; the demo pilot on the built-in vehicle then re-arms "
+                "arms on the first engage once the vehicle is ready; the demo pilot on the "
+                "built-in vehicle then re-arms "
                 "after each landing for the next circuit (only here)"
             )
         if self._auto_arm:
-            return "arms once, on the first engage"
+            return "arms once, on the first engage, as soon as the vehicle is ready"
         if self.config.auto_arm:
             return "automatic arm used or cancelled: arming again is up to you"
         return ""
