@@ -415,3 +415,42 @@ def test_demo_asks_the_built_in_vehicle_for_its_manual_throttle_mode_before_armi
     assert asked < armed, out
     assert vehicle.counters.modes_set[0] == manual_mode
     assert top > 2.0, f"the demo circuit climbed only {top:.1f} m"
+
+
+def test_target_system_0_is_refused_in_one_line():
+    proc = bridge("--target-system", "0", "--duration", "1")
+    _out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    last = err.strip().splitlines()[-1]  # argparse's usage, then the one line that says why
+    assert "--target-system: 0 is out of range" in last and "1 to 255" in last, err
+
+
+def test_status_line_names_the_system_id_and_only_the_target_is_flown():
+    """Issue 19.1/19.2: --target-system picks the vehicle among those heard on one port; the
+    status line names it and counts the other one."""
+    port = free_udp_port()
+    proc = bridge(
+        "--source", "demo", "--engage", "--mavlink", f"udpin:127.0.0.1:{port}",
+        "--target-system", "7", "--duration", "4",
+    )  # fmt: skip
+    reader = LineReader(proc.stdout)
+    doubles = []
+    try:
+        assert reader.wait_for(r"^bridge: device demo:stick", 20.0), reader.lines
+        doubles = [
+            VehicleDouble(("127.0.0.1", port), system_id=sid, heartbeat_period=0.2)
+            for sid in (1, 7)
+        ]
+        assert reader.wait_for(r"ENGAGED .*\| sys 7 .*\(\+1 other heard, not flown\)", 15.0), (
+            reader.lines
+        )
+        proc.wait(timeout=30)
+        assert proc.returncode == 0
+        one, seven = doubles
+        assert seven.of_type("MANUAL_CONTROL") and one.of_type("MANUAL_CONTROL") == []
+        assert all(msg.target == 7 for msg in seven.of_type("MANUAL_CONTROL"))
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for double in doubles:
+            double.close()

@@ -877,7 +877,7 @@ class SafetyArbiter:
         self._operator_disarm = False
         self._self_disarm_note = ""
         self._last_notice_key = ""
-        who = "automatic (--arm)" if auto else "operator"
+        who = "automatic, --arm" if auto else "operator"
         log.info("arm requested (%s)", who)
         effects.events.append(("arm_requested", f"arm requested ({who})"))
 
