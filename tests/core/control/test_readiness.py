@@ -341,3 +341,19 @@ def test_failsafe_events_once_per_occurrence():
     kinds = rig.kinds()
     assert kinds.count("failsafe") == 1 and kinds.count("failsafe_end") == 1
     assert kinds.count("armed") == 1 and kinds.count("vehicle_disarmed") == 1
+
+
+def test_an_estop_before_any_vehicle_is_kept_and_carried_out_when_one_appears():
+    rig = Rig(vehicle=VehicleState())  # nothing heard yet
+    rig.auth.estop("SIGUSR1")
+    rig.run(300, frames=False)
+    assert rig.auth.state is SafetyState.ESTOP
+    before = rig.actions.count("force_disarm")
+    # The vehicle appears, armed (a bridge restarted while it flies): force-disarmed.
+    rig.heartbeat(link_up=True, system_id=1, component_id=1, autopilot="px4", epoch=1, armed=True)
+    rig.run(500, frames=False)
+    assert rig.actions.count("force_disarm") >= before + 3
+    rig.heartbeat(armed=False)
+    rig.run(200, frames=False)
+    assert rig.status().estop_detail == "vehicle disarmed (seen in its heartbeat)"
+    assert rig.kinds().count("estop_confirmed") == 1
