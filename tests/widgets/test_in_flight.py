@@ -460,3 +460,30 @@ def test_the_cores_vehicle_events_are_said(window, qtbot):
     assert w.statusBar().currentMessage() == "arm refused: temporarily rejected: PreArm: not ready"
     w._on_core_event("failsafe_end", "failsafe over: landed")
     assert w.statusBar().currentMessage() == "failsafe over: landed"
+
+
+def test_look_again_and_the_demo_are_refused_while_a_real_vehicle_flies(qtbot, tmp_path):
+    """A profile switch (Look again re-matches every device) or the demo button restart the
+    core: refused while an armed vehicle is heard on a real link; the built-in one may."""
+    from types import SimpleNamespace
+
+    w = MainWindow(GuiSettings(), StartOptions(sources=()), settings_file=tmp_path / "s.json")
+    qtbot.addWidget(w)
+    flying = SimpleNamespace(
+        running=True,
+        config=SimpleNamespace(mavlink="udpin:127.0.0.1:14550"),
+        snapshot=lambda: SimpleNamespace(vehicle=VehicleState(link_up=True, armed=True)),
+    )
+    w.lifecycle.core = flying
+    try:
+        w.rescan()
+        assert w.core is flying
+        assert w.statusBar().currentMessage().startswith("Look again refused: the vehicle is armed")
+        w.fly_demo()
+        assert w.core is flying and "refused" in w.statusBar().currentMessage()
+        assert w.lifecycle.restart_refusal("Apply and reconnect", builtin_ok=False)
+        flying.config.mavlink = None  # the built-in vehicle: restarting it harms nothing
+        assert w.lifecycle.restart_refusal("Look again", builtin_ok=True) == ""
+        assert w.lifecycle.restart_refusal("Apply and reconnect", builtin_ok=False)
+    finally:
+        w.lifecycle.core = None
