@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import stat
 import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -37,7 +36,6 @@ SEND_MODES: tuple[str, ...] = ("on-change", "fixed")
 MAX_MODE_CHARS = 32
 # A mode name is one word of the autopilot's table (POSCTL, AUTO.LAND, ALT_HOLD) or the alias.
 _MODE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.-]*")
-MAX_KEY_FILE_BYTES = 4096  # 32 raw bytes or a passphrase: anything bigger is the wrong file
 NULLABLE_FLOATS = frozenset({"rate_cap_hz"})  # None = the link decides (automatic cap)
 
 
@@ -109,27 +107,14 @@ class GuiSettings:
 
     def signing_key_problem(self) -> str:
         """Why the signing key file cannot be used ("" = no key, or one that reads). Reads the
-        file (at most MAX_KEY_FILE_BYTES), so it is asked on Apply, not on every load: a key
-        file that went missing is then the core's start-up error, never a silent unsigned
-        link."""
+        file the way the core does (a regular file of at most 4 KiB, opened without blocking,
+        so a FIFO or /dev/zero is refused unread); the core reads it again at every start, so a
+        key file that went bad since is its start-up error, never a hang or an unsigned link."""
         path = self.signing_key_path()
         if path is None:
             return ""
         from app.core.link import LinkError, read_signing_key
 
-        where = untrusted.display_path(path)
-        try:
-            info = path.stat()
-        except (OSError, ValueError):
-            info = None  # missing or unreadable: the key reader below says so in its words
-        if info is not None and not stat.S_ISREG(info.st_mode):
-            # A FIFO or a device would block or never end: refused unread.
-            return f"signing_key_file: {where} is not a regular file; give the key file"
-        if info is not None and (size := info.st_size) > MAX_KEY_FILE_BYTES:
-            return (
-                f"signing_key_file: {where} is {size} bytes; a key file holds 32 raw bytes or "
-                "a passphrase"
-            )
         try:
             read_signing_key(path)
         except LinkError as exc:

@@ -10,6 +10,13 @@ reads through here, so they all keep the same rules:
   never reach the recursive decoder), integers of at most `MAX_INT_DIGITS` digits (Python refuses
   long ones slowly and with a ValueError), finite floats only (no NaN / Infinity, no 1e400), and
   text that is valid Unicode (no lone surrogates from `\\ud800` escapes, which cannot be printed).
+- streams only where a stream is the documented point (`open_stream`: a FIFO for evemu
+  replay), opened without blocking, so a FIFO with no writer never hangs start-up;
+- folders a user names for output (`prepare_directory`) are checked to be writable directories
+  and created level by level within a bounded depth (never the recursion of
+  `mkdir(parents=True)`), and output files (`write_regular_file`) replace only a regular file;
+- every wait for data (`wait_readable`) lets SIGINT / SIGTERM end it on the main thread, even
+  where the process's own handler does nothing but wake its main loop.
 Errors are `UntrustedInputError` (a ValueError) with a message that names no file: each reader
 prefixes its own file name and field and re-raises its own error type. Linear time throughout.
 Pure standard library; imports nothing from the app, so every layer may use it.
@@ -22,13 +29,22 @@ import itertools
 import json
 import os
 import re
+import select
+import signal
 import stat
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
 MAX_INT_DIGITS = 20  # |int| < 10**20 covers every raw value, id and count the app writes
 DEFAULT_MAX_DEPTH = 32
 _READ_CHUNK = 1 << 16
+# Output folders: at most this many missing levels are created, and no path is longer than the
+# kernel's PATH_MAX (a longer one fails in every call anyway, ENAMETOOLONG).
+MAX_NEW_DIR_LEVELS = 16
+MAX_PATH_CHARS = 4095
+MAX_SHOWN_PATH_CHARS = 160  # a longer name is shown shortened in the middle
 
 # A JSON string (escapes included; unterminated ones run to the end of the text), so brackets in
 # strings do not count. Possessive and always matching at a quote: each character is scanned once.
@@ -73,6 +89,14 @@ def _kind(mode: int) -> str:
     if stat.S_ISSOCK(mode):
         return "a socket"
     return "not a regular file"
+
+
+class WaitInterrupted(OSError):
+    """SIGINT or SIGTERM arrived while waiting for data (`wait_readable`); `signum` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(errno.EINTR, f"interrupted by {signal.Signals(signum).name}")
+        self.signum = signum
 
 
 def open_regular(path: str | os.PathLike[str], max_bytes: int) -> int:
@@ -265,3 +289,179 @@ def is_regular_file(path: str | os.PathLike[str]) -> bool:
         return stat.S_ISREG(Path(path).stat().st_mode)
     except (OSError, ValueError):
         return False
+
+
+def short_path(path: str | os.PathLike[str]) -> str:
+    """`display_path`, shortened in the middle past MAX_SHOWN_PATH_CHARS (a 4,000-character
+    name stays one readable line), with control characters shown escaped."""
+    text = display_path(path)
+    if not text.isprintable():
+        text = text.encode("unicode_escape").decode("ascii")
+    if len(text) > MAX_SHOWN_PATH_CHARS:
+        half = MAX_SHOWN_PATH_CHARS // 2 - 2
+        text = f"{text[:half]}...{text[-half:]} ({len(text)} characters)"
+    return text
+
+
+def _check_path_text(path: str | os.PathLike[str]) -> Path:
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", "surrogateescape")
+    if not text.strip():
+        raise UntrustedInputError("is an empty path; give a file or folder name")
+    if "\0" in text:
+        raise UntrustedInputError("contains a NUL character, which no path can hold")
+    if len(text.encode("utf-8", "surrogateescape")) > MAX_PATH_CHARS:
+        raise UntrustedInputError(
+            f"is longer than the system's limit of {MAX_PATH_CHARS} bytes for a path"
+        )
+    return Path(text)
+
+
+def open_stream(path: str | os.PathLike[str], max_bytes: int) -> tuple[int, bool]:
+    """Open a regular file (at most `max_bytes`) or a FIFO for reading, without blocking (a FIFO
+    with no writer opens at once; wait for its data with `wait_readable`). Returns (fd, is_fifo);
+    a FIFO's fd stays non-blocking. Devices, directories and sockets are refused (raise
+    UntrustedInputError); OSError when it cannot be opened at all."""
+    _check_path_text(path)
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC | getattr(os, "O_NOCTTY", 0))
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISFIFO(info.st_mode):
+            return fd, True
+        if not stat.S_ISREG(info.st_mode):
+            raise UntrustedInputError(
+                f"is {_kind(info.st_mode)}, not a regular file or a FIFO (named pipe)"
+            )
+        if info.st_size > max_bytes:
+            raise UntrustedInputError(
+                f"is {info.st_size} bytes, larger than the limit of {describe_limit(max_bytes)}"
+            )
+        os.set_blocking(fd, True)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd, False
+
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _raise_interrupted(signum: int, _frame: object) -> None:
+    raise WaitInterrupted(signum)
+
+
+def wait_readable(fd: int, timeout_s: float) -> bool:
+    """Wait up to `timeout_s` for `fd` to have data (or its end); True when it has. On the main
+    thread SIGINT and SIGTERM end the wait with WaitInterrupted: a process whose handler only
+    wakes its main loop (the bridge) would otherwise sit out the whole timeout. A process
+    using signal.set_wakeup_fd still gets the signal's byte there (the C handler writes it)."""
+    deadline = time.monotonic() + max(0.0, timeout_s)
+    main = threading.current_thread() is threading.main_thread()
+    saved: dict[int, Any] = {}
+    try:
+        if main:
+            for sig in _STOP_SIGNALS:
+                saved[sig] = signal.signal(sig, _raise_interrupted)
+        while True:
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([fd], [], [], max(0.0, left))
+            if ready:
+                return True
+            if left <= 0:
+                return False
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
+def prepare_directory(
+    path: str | os.PathLike[str], *, max_new_levels: int = MAX_NEW_DIR_LEVELS
+) -> Path:
+    """The folder `path` as a writable directory, creating missing levels (at most
+    `max_new_levels`, one at a time: no recursion). Raises UntrustedInputError with a one-line
+    reason (not a directory, not writable, too deep, too long, empty)."""
+    target = _check_path_text(path)
+    missing: list[Path] = []
+    probe = target
+    while True:
+        try:
+            info = os.stat(probe)
+        except FileNotFoundError:
+            missing.append(probe)
+            parent = probe.parent
+            if parent == probe or len(missing) > max_new_levels:
+                break
+            probe = parent
+            continue
+        except OSError as exc:
+            raise UntrustedInputError(f"cannot be used: {os_error_text(exc)}") from None
+        if not stat.S_ISDIR(info.st_mode):
+            where = "" if probe == target else f" ({short_path(probe)})"
+            raise UntrustedInputError(f"is {_kind_or_file(info.st_mode)}{where}, not a folder")
+        break
+    if len(missing) > max_new_levels:
+        raise UntrustedInputError(
+            f"needs more than {max_new_levels} new folder levels; create it first or give a "
+            "shorter path"
+        )
+    for level in reversed(missing):
+        try:
+            os.mkdir(level)
+        except FileExistsError:
+            if not os.path.isdir(level):
+                raise UntrustedInputError(f"{short_path(level)} is a file, not a folder") from None
+        except OSError as exc:
+            raise UntrustedInputError(
+                f"cannot be created ({short_path(level)}: {os_error_text(exc)})"
+            ) from None
+    if not os.access(target, os.W_OK | os.X_OK):
+        raise UntrustedInputError("is a folder we cannot write to (permission denied)")
+    return target
+
+
+def _kind_or_file(mode: int) -> str:
+    return "a regular file" if stat.S_ISREG(mode) else _kind(mode)
+
+
+def write_regular_file(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write `data` to `path` through a temporary file and a rename, so what is there is replaced
+    whole or not at all. Only a missing path or a regular file is replaced: a FIFO, a device
+    (/dev/full) or a folder is refused unopened (UntrustedInputError); OSError when the write
+    fails. The folder is made as `prepare_directory` makes it."""
+    target = _check_path_text(path)
+    try:
+        info = os.stat(target)
+    except FileNotFoundError:
+        info = None
+    except OSError as exc:
+        raise UntrustedInputError(f"cannot be used: {os_error_text(exc)}") from None
+    if info is not None and not stat.S_ISREG(info.st_mode):
+        raise UntrustedInputError(f"is {_kind(info.st_mode)}; give a regular file name")
+    if os.path.islink(target) and info is None:
+        raise UntrustedInputError("is a dangling symbolic link; give a regular file name")
+    parent = target.parent
+    try:
+        prepare_directory(parent)
+    except UntrustedInputError as exc:
+        raise UntrustedInputError(f"its folder {short_path(parent)} {exc.message}") from None
+    tmp = parent / f".{target.name}.{os.getpid()}.tmp"
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        fd = os.open(tmp, flags, 0o644)
+    except FileExistsError:
+        os.unlink(tmp)
+        fd = os.open(tmp, flags, 0o644)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+        os.close(fd)
+        fd = -1
+        os.replace(tmp, target)
+    except BaseException:
+        if fd >= 0:
+            os.close(fd)
+        tmp.unlink(missing_ok=True)
+        raise
+    return target

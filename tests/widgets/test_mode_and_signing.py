@@ -98,7 +98,9 @@ def test_signing_key_problem_uses_the_link_readers_words(tmp_path):
     )
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo)
-    assert "is not a regular file" in replace_key(missing, fifo).signing_key_problem()
+    assert "FIFO (named pipe), not a regular file" in (
+        replace_key(missing, fifo).signing_key_problem()
+    )
     empty = tmp_path / "empty"
     empty.write_bytes(b"  \n")
     problem = replace_key(missing, empty).signing_key_problem()

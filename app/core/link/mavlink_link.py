@@ -50,7 +50,7 @@ from app.core.link.send_policy import (
     fit_to_budget,
     radio_budget,
 )
-from app.core.link.signing import enable_signing
+from app.core.link.signing import SignatureDrops, enable_signing
 from app.core.link.stats import LATENCY_WINDOW, STATS_MAX_AGE_NS, LinkStats, percentile_ms
 from app.core.link.telemetry import (
     STATE_UPDATES,
@@ -144,6 +144,7 @@ class MavlinkLink:
         self._peer_addr: tuple[str, int] | None = None  # last sender of valid MAVLink
         self._acks_ignored = 0
         self._signature_rejects = 0
+        self.signature_drops = SignatureDrops()  # per sender; its first notice is emitted
         self._spoofs_ignored = 0
         # _cond: guards _schedule (the send-policy state); held for a few attribute updates.
         self._cond = threading.Condition(threading.Lock())
@@ -493,6 +494,10 @@ class MavlinkLink:
                 bad = True
                 if "signature" in str(getattr(msg, "reason", "")):
                     self._signature_rejects += 1
+                    said = self.signature_drops.note(msg.get_msgbuf(), addr)
+                    if said is not None:
+                        log.info("%s", said)
+                        self._emit("notice", said)
                 continue
             self._received += 1
             if addr is not None and self._peer_addr != addr:
