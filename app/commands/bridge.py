@@ -75,7 +75,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--arm", action="store_true", help="arm the vehicle once engaged")
     p.add_argument("--duration", type=seconds, metavar="S", help="stop after S seconds")
-    p.add_argument("--log", type=Path, metavar="DIR", help="write a CSV session log into DIR")
+    p.add_argument(
+        "--log",
+        metavar="DIR",
+        help="write a CSV session log into DIR (a writable folder; at most 16 missing levels "
+        "are created)",
+    )
     p.add_argument("--send-mode", choices=SEND_MODES, default="on-change")
     p.add_argument(
         "--rate",
@@ -253,6 +258,10 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    log_dir, problem = _check_paths(args)
+    if problem:
+        print(f"bridge: {problem}", file=sys.stderr)
+        return 2
     sources = args.source or ["demo"]
     # The demo pilot flies a manual-throttle circuit; PX4's default Position mode would hold
     # altitude and the circuit would barely climb.
@@ -271,7 +280,7 @@ def run(args: argparse.Namespace) -> int:
         failsafe_action=args.failsafe,
         stale_after_s=args.stale_after,
         grab=args.grab,
-        log_dir=args.log,
+        log_dir=log_dir,
         motion_out=args.motion_out,
         motion_config=args.motion_config,
         auto_engage=args.engage,
@@ -398,6 +407,25 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
             if status is not None and status.path:
                 print(f"bridge: session log {status.path} ({status.rows_written} rows)")
     return exit_code
+
+
+def _check_paths(args: argparse.Namespace) -> tuple[Path | None, str]:
+    """The paths the options name, checked before anything starts: (the log folder, "") or
+    (None, the one-line problem naming the option)."""
+    from app.core import untrusted
+
+    if args.motion_config is not None and args.motion_out is None:
+        return None, (
+            f"--motion-config {untrusted.short_path(args.motion_config)} needs --motion-out: "
+            "without a platform output nothing reads it"
+        )
+    if args.log is None:
+        return None, ""
+    try:
+        return untrusted.prepare_directory(args.log), ""
+    except untrusted.UntrustedInputError as exc:
+        shown = untrusted.short_path(args.log) if args.log else "''"
+        return None, f"--log {shown}: {exc.message}; give a writable folder for the session log"
 
 
 def _mode_note(request: tuple[str, str], demo_mode: bool) -> str:

@@ -661,8 +661,9 @@ class CockpitCore:
         try:
             path = session_log.open(self.session_metadata())
         except OSError as exc:
-            self._emit("log_error", f"session log not started: {exc}")
-            log.error("session log not started: %s", exc)
+            # The log's own message already says "session log not started: ..."; said once.
+            self._emit("log_error", str(exc))
+            log.info("%s", exc)
             return None
         self.session_log = session_log
         return path

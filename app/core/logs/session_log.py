@@ -28,6 +28,7 @@ import json
 import math
 import os
 import queue
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -37,7 +38,7 @@ from pathlib import Path
 from typing import Any, BinaryIO, NoReturn
 
 from app import __version__
-from app.core import xdg
+from app.core import untrusted, xdg
 from app.core.types import (
     ROLES,
     AxisInfo,
@@ -380,10 +381,12 @@ class SessionLog:
         self._opened = True
         directory = self._directory or (xdg.data_dir() / "sessions")
         try:
-            directory.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
+            # Level by level within a bounded depth: a 2,000-deep path is one line, never the
+            # recursion of mkdir(parents=True).
+            untrusted.prepare_directory(directory)
+        except untrusted.UntrustedInputError as exc:
             self._fail_open(
-                f"session log not started: {_describe_os_error(exc, 'creating', directory)}"
+                f"session log not started: {untrusted.short_path(directory)} {exc.message}"
                 " — choose a writable directory (bridge --log DIR)"
             )
         self._start_ns = self._clock()
@@ -469,6 +472,8 @@ class SessionLog:
                 os.fsync(self._file.fileno())
             except (OSError, AttributeError, io.UnsupportedOperation, ValueError):
                 pass  # fsync is best effort (pipes, test files); data was already written
+            if self._unlinked():  # deleted since the last flush: kept elsewhere before closing
+                self._stop_unlinked()
             self._close_file()
         self._drop_reserve()  # its space is for the sidecar below
         if self._sidecar_path is None:
@@ -476,6 +481,10 @@ class SessionLog:
         self._metadata["summary"] = self._summary(summary)
         try:
             self._write_sidecar()
+            if not self._sidecar_path.exists():  # the folder went between write and rename
+                raise FileNotFoundError(
+                    errno.ENOENT, "its folder was removed", str(self._sidecar_path)
+                )
         except OSError as exc:
             if exc.errno != errno.ENOSPC:
                 self._set_error(f"session log summary not written: {self._sidecar_path}: {exc}")
@@ -613,7 +622,88 @@ class SessionLog:
             return False
         self._count_written(rows)
         self._bytes_written += len(data)
+        if self._unlinked():
+            self._stop_unlinked()
+            return False
         return True
+
+    def _unlinked(self) -> bool:
+        """The CSV was deleted (or its folder removed) while open: every write still succeeds,
+        into an inode nobody can reach, so it is asked of the open file (st_nlink == 0)."""
+        try:
+            return os.fstat(self._file.fileno()).st_nlink == 0  # type: ignore[union-attr]
+        except (OSError, AttributeError, ValueError, io.UnsupportedOperation):
+            return False  # a pipe or a test file without a descriptor: nothing to ask
+
+    def _stop_unlinked(self) -> None:
+        """Stop like a full disk, after copying what the deleted CSV holds to a place that
+        exists (the default session folder, else the temporary folder), and say where."""
+        assert self._path is not None
+        gone = self._path
+        self._accepting = False
+        with self._drop_lock:
+            self._dropped += self._discard_queue()
+        kept = self._rescue_rows()
+        self._stopped = f"log file deleted at row {self._written}"
+        where = (
+            f"the {self._written} rows written are kept in {kept}"
+            if kept is not None
+            else f"the {self._written} rows written could not be kept anywhere"
+        )
+        self._set_error(
+            f"session log stopped: {gone} was deleted (its folder removed?) at row "
+            f"{self._written}; {where} — start a new log; control continues"
+        )
+        self._close_file()
+        if kept is not None:
+            self._path = kept
+            self._sidecar_path = kept.with_suffix(".json")
+            self._metadata["csv"] = kept.name
+        else:
+            self._sidecar_path = None
+        if self._on_error is not None and self._error is not None:
+            try:
+                self._on_error(self._error)
+            except Exception:  # a listener's fault must not kill the writer's cleanup
+                pass
+
+    def _rescue_rows(self) -> Path | None:
+        """Copy the open, deleted CSV (through /proc/self/fd) to a folder that exists."""
+        assert self._file is not None and self._path is not None
+        try:
+            source = os.open(f"/proc/self/fd/{self._file.fileno()}", os.O_RDONLY | os.O_CLOEXEC)
+        except (OSError, AttributeError, ValueError, io.UnsupportedOperation):
+            return None
+        try:
+            for folder in (xdg.data_dir() / "sessions", Path(tempfile.gettempdir())):
+                if folder == self._path.parent:
+                    continue
+                try:
+                    untrusted.prepare_directory(folder)
+                except untrusted.UntrustedInputError:
+                    continue
+                for attempt in range(100):
+                    name = f"rescued-{self._path.stem}{f'-{attempt}' if attempt else ''}.csv"
+                    target = folder / name
+                    try:
+                        out = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+                    except FileExistsError:
+                        continue
+                    except OSError:
+                        break
+                    try:
+                        os.lseek(source, 0, os.SEEK_SET)
+                        while chunk := os.read(source, 1 << 20):
+                            os.write(out, chunk)
+                    except OSError:
+                        os.close(out)
+                        target.unlink(missing_ok=True)
+                        break
+                    os.close(out)
+                    return target
+            return None
+        finally:
+            os.close(source)
 
     def _count_written(self, rows: list[list[str]]) -> None:
         frames = sum(1 for row in rows if row[2] == FRAME_ROW)
