@@ -15,9 +15,10 @@ import math
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtCore import QBuffer, QByteArray, QIODevice, QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QFont, QGuiApplication, QImage, QPainter, QPen, QPolygonF
 
+from app.core import untrusted
 from app.core.logs.analysis import MAX_ABS_TIME_S, LogAnalysis, LogData
 from app.core.types import ONE_SIDED_ROLES, ROLES
 
@@ -237,13 +238,27 @@ def render_report(data: LogData, analysis: LogAnalysis, path: Path, *, width: in
         painter, data, QRectF(MARGIN_LEFT, y + 18, plot_w, TIMELINE_HEIGHT - 18), t0, t1
     )
     painter.end()
+    return _save_png(image, path)
+
+
+def _save_png(image: QImage, path: Path) -> Path:
+    """Encode in memory, then write through `untrusted.write_regular_file`: a FIFO, a device or
+    a folder named as the report is refused unopened (Qt's own save would block on a FIFO)."""
+    encoded = QByteArray()
+    buffer = QBuffer(encoded)
+    buffer.open(QIODevice.OpenModeFlag.WriteOnly)
+    ok = image.save(buffer, "PNG")
+    buffer.close()
+    if not ok:
+        raise ReportError(f"{untrusted.short_path(path)}: could not encode the PNG")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        return untrusted.write_regular_file(path, bytes(encoded.data()))
+    except untrusted.UntrustedInputError as exc:
+        raise ReportError(f"{untrusted.short_path(path)}: {exc.message}") from None
     except OSError as exc:
-        raise ReportError(f"{path}: cannot create its directory: {exc.strerror or exc}") from None
-    if not image.save(str(path), "PNG"):
-        raise ReportError(f"{path}: could not write the PNG (is the directory writable?)")
-    return path
+        raise ReportError(
+            f"{untrusted.short_path(path)}: cannot write: {untrusted.os_error_text(exc)}"
+        ) from None
 
 
 def _fmt(value: float | int | None) -> str:

@@ -36,8 +36,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "and skipped."
         ),
     )
-    p.add_argument("log", type=Path, metavar="LOG.csv", help="session log (session-*.csv)")
-    p.add_argument("--report", type=Path, metavar="FILE.png", help="also draw a PNG report")
+    p.add_argument(
+        "log",
+        metavar="LOG.csv",
+        help="session log (session-*.csv, a regular file of at most 4 GiB)",
+    )
+    p.add_argument(
+        "--report",
+        type=Path,
+        metavar="FILE.png",
+        help="also draw a PNG report (a new or regular file; a FIFO or device is refused)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.add_argument(
         "--rest-band",
@@ -57,6 +66,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_analyze(args: argparse.Namespace) -> int:
+    from app.core import untrusted
+
+    if not args.log.strip():
+        print(
+            "analyze: the log file name is empty; give the path of a session-*.csv", file=sys.stderr
+        )
+        return 1
+    if args.report is not None:
+        try:  # before the analysis: a FIFO named as the report must not wait for a reader
+            untrusted.check_output_file(args.report)
+        except untrusted.UntrustedInputError as exc:
+            shown = untrusted.short_path(args.report)
+            print(f"analyze: report not written: {shown}: {exc.message}", file=sys.stderr)
+            return 1
+    args.log = Path(args.log)
     try:
         data, result = analyze_file(args.log, rest_band=args.rest_band, rest_min_s=args.rest_min)
     except LogReadError as exc:

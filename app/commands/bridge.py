@@ -425,7 +425,7 @@ def _check_paths(args: argparse.Namespace) -> tuple[Path | None, str]:
         return untrusted.prepare_directory(args.log), ""
     except untrusted.UntrustedInputError as exc:
         shown = untrusted.short_path(args.log) if args.log else "''"
-        return None, f"--log {shown}: {exc.message}; give a writable folder for the session log"
+        return None, f"--log {shown}: {exc.message}"
 
 
 def _mode_note(request: tuple[str, str], demo_mode: bool) -> str:

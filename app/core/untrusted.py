@@ -424,11 +424,10 @@ def _kind_or_file(mode: int) -> str:
     return "a regular file" if stat.S_ISREG(mode) else _kind(mode)
 
 
-def write_regular_file(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write `data` to `path` through a temporary file and a rename, so what is there is replaced
-    whole or not at all. Only a missing path or a regular file is replaced: a FIFO, a device
-    (/dev/full) or a folder is refused unopened (UntrustedInputError); OSError when the write
-    fails. The folder is made as `prepare_directory` makes it."""
+def check_output_file(path: str | os.PathLike[str]) -> Path:
+    """`path` as a file we may create or replace: missing, or a regular file (never opened
+    here). Raises UntrustedInputError for a FIFO, a device, a folder, a dangling symlink, an
+    empty or over-long name."""
     target = _check_path_text(path)
     try:
         info = os.stat(target)
@@ -438,8 +437,19 @@ def write_regular_file(path: str | os.PathLike[str], data: bytes) -> Path:
         raise UntrustedInputError(f"cannot be used: {os_error_text(exc)}") from None
     if info is not None and not stat.S_ISREG(info.st_mode):
         raise UntrustedInputError(f"is {_kind(info.st_mode)}; give a regular file name")
-    if os.path.islink(target) and info is None:
+    if info is None and os.path.islink(target):
         raise UntrustedInputError("is a dangling symbolic link; give a regular file name")
+    if len(target.name.encode("utf-8", "surrogateescape")) > 255:
+        raise UntrustedInputError("has a file name longer than 255 bytes (the system's limit)")
+    return target
+
+
+def write_regular_file(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write `data` to `path` through a temporary file and a rename, so what is there is replaced
+    whole or not at all. Only a missing path or a regular file is replaced: a FIFO, a device
+    (/dev/full) or a folder is refused unopened (UntrustedInputError); OSError when the write
+    fails. The folder is made as `prepare_directory` makes it."""
+    target = check_output_file(path)
     parent = target.parent
     try:
         prepare_directory(parent)

@@ -220,9 +220,15 @@ def read_log(path: Path) -> LogData:
         raise LogReadError(f"{where}: cannot read: {untrusted.os_error_text(exc)}") from None
 
 
-def _lines(handle: TextIO, warn: Callable[[str], None], where: str) -> Iterator[tuple[int, str]]:
+def _lines(
+    handle: TextIO,
+    warn: Callable[[str], None],
+    where: str,
+    on_long: Callable[[int, str], None] = lambda _line_no, _piece: None,
+) -> Iterator[tuple[int, str]]:
     """(line number, line) with lines longer than MAX_LINE_CHARS skipped (and named): read in
-    bounded pieces, so a 100 MB line without a newline costs neither memory nor quadratic time."""
+    bounded pieces, so a 100 MB line without a newline costs neither memory nor quadratic time.
+    `on_long(line_no, first_piece)` may raise to end the read at such a line."""
     line_no = 0
     while True:
         line = handle.readline(MAX_LINE_CHARS + 1)
@@ -230,6 +236,7 @@ def _lines(handle: TextIO, warn: Callable[[str], None], where: str) -> Iterator[
             return
         line_no += 1
         if len(line) > MAX_LINE_CHARS and not line.endswith("\n"):
+            on_long(line_no, line)
             length = len(line)
             while line and not line.endswith("\n"):
                 line = handle.readline(MAX_LINE_CHARS)
@@ -240,6 +247,14 @@ def _lines(handle: TextIO, warn: Callable[[str], None], where: str) -> Iterator[
             )
             continue
         yield line_no, line
+
+
+def _not_text(piece: str) -> str:
+    """What a line that cannot be a header is: NUL bytes, or only too long."""
+    nul = piece.find("\0")
+    if nul >= 0:
+        return f"NUL bytes (the first at character {nul + 1}), not text"
+    return f"a line longer than {MAX_LINE_CHARS // 1024} KiB before any header row"
 
 
 def _cell(text: str) -> float:
@@ -276,8 +291,19 @@ def _parse(path: Path, handle: TextIO) -> LogData:
     events: list[LogEvent] = []
     line_no = 0
     where = untrusted.display_path(path)
-    for line_no, line in _lines(handle, warn, where):
+
+    def long_line(number: int, piece: str) -> None:
+        # Before the header a session log has nothing this long: a 2 GB file of NUL bytes or
+        # one huge line is named at its first 64 KiB, not scanned to its end.
+        if header is None:
+            raise LogReadError(f"{where}:{number}: {_not_text(piece)}; not a session log")
+
+    for line_no, line in _lines(handle, warn, where, long_line):
+        if line_no == 1 and line.startswith("\ufeff"):
+            line = line[1:]  # a UTF-8 byte order mark (spreadsheet export): not part of t_s
         line = line.rstrip("\r\n")
+        if header is None and "\0" in line:  # a row's NUL bytes are a garbled row below
+            raise LogReadError(f"{where}:{line_no}: {_not_text(line)}; not a session log")
         if not line.strip():
             continue
         try:
@@ -295,6 +321,18 @@ def _parse(path: Path, handle: TextIO) -> LogData:
                     f"{path}:{line_no}: no header row — expected column names including "
                     f"{', '.join(REQUIRED_COLUMNS)} (missing {', '.join(missing)}); is this a "
                     "Motion Cockpit session log?"
+                )
+            doubled = [name for name in dict.fromkeys(header) if header.count(name) > 1]
+            if doubled:
+                columns = "; ".join(
+                    f"{name} in columns "
+                    + " and ".join(str(i + 1) for i, n in enumerate(header) if n == name)
+                    for name in doubled[:3]
+                )
+                raise LogReadError(
+                    f"{where}:{line_no}: the header names a column twice ({_short(columns)}); "
+                    "which one holds the data is not known — is this a Motion Cockpit session "
+                    "log?"
                 )
             index = {name: i for i, name in enumerate(header)}
             numeric_values = {name: [] for name in NUMERIC_COLUMNS if name in index}
