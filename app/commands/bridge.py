@@ -333,8 +333,11 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
     try:
         core.start()
     except CoreError as exc:
+        from app.core.untrusted import WaitInterrupted
+
         print(f"bridge: {exc}", file=sys.stderr)
-        return 2
+        # SIGINT / SIGTERM while waiting for a writer on an evemu FIFO: the documented clean exit.
+        return 0 if isinstance(exc.__cause__, WaitInterrupted) else 2
 
     stop = threading.Event()
 

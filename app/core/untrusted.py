@@ -353,16 +353,21 @@ def _raise_interrupted(signum: int, _frame: object) -> None:
 
 def wait_readable(fd: int, timeout_s: float) -> bool:
     """Wait up to `timeout_s` for `fd` to have data (or its end); True when it has. On the main
-    thread SIGINT and SIGTERM end the wait with WaitInterrupted: a process whose handler only
-    wakes its main loop (the bridge) would otherwise sit out the whole timeout. A process
-    using signal.set_wakeup_fd still gets the signal's byte there (the C handler writes it)."""
+    thread SIGINT and SIGTERM end the wait: as they would anyway with the default handlers, and
+    with WaitInterrupted where the process's handler only wakes its main loop (the bridge),
+    which would otherwise sit out the whole timeout. Such a process still gets the signal's
+    byte on its signal.set_wakeup_fd pipe (the C handler writes it)."""
     deadline = time.monotonic() + max(0.0, timeout_s)
     main = threading.current_thread() is threading.main_thread()
     saved: dict[int, Any] = {}
     try:
         if main:
             for sig in _STOP_SIGNALS:
-                saved[sig] = signal.signal(sig, _raise_interrupted)
+                current = signal.getsignal(sig)
+                # Only a handler that lets the wait go on is replaced: the default SIGINT
+                # (KeyboardInterrupt) and SIGTERM (exit) already end it, SIG_IGN is a choice.
+                if callable(current) and current is not signal.default_int_handler:
+                    saved[sig] = signal.signal(sig, _raise_interrupted)
         while True:
             left = deadline - time.monotonic()
             ready, _, _ = select.select([fd], [], [], max(0.0, left))

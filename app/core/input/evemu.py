@@ -18,7 +18,6 @@ import errno
 import logging
 import os
 import re
-import select
 import stat
 import time
 from collections import deque
@@ -26,6 +25,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import TextIO
 
+from app.core import untrusted
 from app.core.input import devices
 from app.core.input.source import SourceEnded, is_fifo_or_tty
 from app.core.types import (
@@ -73,6 +73,15 @@ MAX_LINE_BYTES = 64 * 1024  # evemu-record writes lines under 200 bytes
 MAX_EVENT_SEC = 2**32 - 1  # event times: 0..~136 years (evemu 1.x wrote absolute Unix times)
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # absinfo and event values are __s32 in the kernel
 MAX_EVENTS_PER_READ = 1024  # one read() hands the loop at most this many events
+MAX_HEADER_BYTES = 1 << 20  # evemu-record writes a few KiB of header; 10**6 `A:` lines are not one
+MAX_FILE_BYTES = 16 << 30  # a regular recording file (hours at 1 kHz are well under 1 GiB)
+# Headers written since issue 21 say their "Value" lines are readings; older ones written by
+# `motion-cockpit record` put the kernel's 0 there, so their values are not used.
+VALUES_MARK = "Axis values: read at the start of the recording"
+_OLD_OURS_MARK = "Recorded by motion-cockpit record"
+_COMMENT_TYPE = re.compile(r"#\s+Event type (\d+)")
+_COMMENT_CODE = re.compile(r"#\s+Event code (\d+)")
+_COMMENT_VALUE = re.compile(r"#\s+Value\s+(-?\d{1,11})\s*$")
 _EV_MAX = 0x1F
 _ABS_MAX = 0x3F
 _MAX_CODE = 0x2FF  # KEY_MAX, the largest code of any event type
@@ -108,6 +117,18 @@ class EvemuDevice:
     props: set[int] = field(default_factory=set)
     bits: dict[int, set[int]] = field(default_factory=dict)  # type -> codes (EV_SYN excluded)
     absinfo: dict[int, tuple[int, int, int, int, int]] = field(default_factory=dict)
+    # Axis values at the start of the recording (evemu-record's "#   Value" comments), where
+    # known; not part of the device's identity, so not compared.
+    values: dict[int, int] = field(default_factory=dict, compare=False)
+
+    def start_value(self, code: int) -> int:
+        """Where a replayed axis starts before its first event: its recorded value at the start
+        if the header has one, else the centre of its range (never its minimum: a pedal or a
+        stick axis that never moves must not read as full deflection)."""
+        lo, hi = self.absinfo[code][0], self.absinfo[code][1]
+        if code in self.values:
+            return min(max(self.values[code], lo), hi)
+        return (lo + hi) // 2
 
     def identity(self, phys: str = "", uniq: str = "") -> DeviceIdentity:
         return DeviceIdentity(
@@ -123,9 +144,8 @@ class EvemuDevice:
     def info(self, path: str, phys: str = "") -> DeviceInfo:
         axes = {}
         for code, (lo, hi, fuzz, flat, res) in sorted(self.absinfo.items()):
-            # The kernel starts every axis at 0 (clamped) until the first report arrives.
             axes[code] = AxisInfo(
-                code, devices.abs_name(code), lo, hi, fuzz, flat, res, min(max(0, lo), hi)
+                code, devices.abs_name(code), lo, hi, fuzz, flat, res, self.start_value(code)
             )
         buttons = [c for c in self.bits.get(EV_KEY, ()) if devices.is_joystick_button(c)]
         return devices.build_info(path, self.identity(phys), axes, buttons)
@@ -150,6 +170,7 @@ def device_from_info(info: DeviceInfo, props: Iterable[int] = ()) -> EvemuDevice
         absinfo={
             c: (a.min, a.max, a.fuzz, a.flat, a.resolution) for c, a in sorted(info.axes.items())
         },
+        values={c: a.value for c, a in info.axes.items()},
     )
 
 
@@ -158,6 +179,7 @@ def device_from_evdev(device: object) -> EvemuDevice:
     caps = device.capabilities(absinfo=True)  # type: ignore[attr-defined]
     bits: dict[int, set[int]] = {}
     absinfo: dict[int, tuple[int, int, int, int, int]] = {}
+    values: dict[int, int] = {}
     for ev_type, codes in caps.items():
         if ev_type == EV_SYN:
             continue
@@ -165,6 +187,7 @@ def device_from_evdev(device: object) -> EvemuDevice:
             if ev_type == EV_ABS:
                 code, ai = entry
                 absinfo[code] = (ai.min, ai.max, ai.fuzz, ai.flat, ai.resolution)
+                values[code] = ai.value
             else:
                 code = entry
             bits.setdefault(ev_type, set()).add(code)
@@ -182,6 +205,7 @@ def device_from_evdev(device: object) -> EvemuDevice:
         props=props,
         bits=bits,
         absinfo=absinfo,
+        values=values,
     )
 
 
@@ -216,6 +240,7 @@ def format_description(dev: EvemuDevice, comments: Iterable[str] = ()) -> str:
     """Header + description block exactly as evemu-record lays it out."""
     lines = [f"# EVEMU {FORMAT_VERSION}"]
     lines += [f"# {c}" if c else "#" for c in comments]
+    lines.append(f"# {VALUES_MARK}")
     lines.append(f'# Input device name: "{dev.name}"')
     lines.append(
         f"# Input device ID: bus {dev.bustype:#04x} vendor {dev.vendor:#04x} "
@@ -235,7 +260,7 @@ def format_description(dev: EvemuDevice, comments: Iterable[str] = ()) -> str:
             if ev_type == EV_ABS and code in dev.absinfo:
                 lo, hi, fuzz, flat, res = dev.absinfo[code]
                 for label, value in (
-                    ("Value", min(max(0, lo), hi)),
+                    ("Value", dev.start_value(code)),
                     ("Min", lo),
                     ("Max", hi),
                     ("Fuzz", fuzz),
@@ -427,6 +452,12 @@ class EvemuParser:
         self._seen_i = False
         self._b_lines: dict[int, int] = {}
         self._p_lines = 0
+        self._header_bytes = 0
+        self._comment_type: int | None = None
+        self._comment_code: int | None = None
+        self._values: dict[int, int] = {}
+        self._old_ours = False
+        self._values_marked = False
 
     def _error(self, message: str) -> EvemuError:
         return EvemuError(f"{self.name}:{self.line_no}: {message}")
@@ -439,6 +470,10 @@ class EvemuParser:
             raise self._error("no 'N:' line (device name) before the events; not an evemu file?")
         if not self._seen_i:
             raise self._error("no 'I:' line (bus vendor product version) before the events")
+        if self._values_marked or not self._old_ours:
+            self.device.values = {
+                code: value for code, value in self._values.items() if code in self.device.absinfo
+            }
         self.header_done = True
 
     def feed_raw(self, raw: bytes | None) -> RecordedEvent | None:
@@ -457,11 +492,20 @@ class EvemuParser:
             if text.lstrip().startswith("#"):
                 return None
             raise self._error(f"line longer than {MAX_LINE_BYTES // 1024} KiB")
+        if not self.header_done:
+            self._header_bytes += len(text) + 1
+            if self._header_bytes > MAX_HEADER_BYTES:
+                raise self._error(
+                    f"header longer than {MAX_HEADER_BYTES >> 20} MiB before the first event "
+                    "(evemu-record writes a few KiB); not an evemu recording?"
+                )
         if not text.strip():
             return None
         if text.startswith("#"):
             if self._seen_n and "Waiting for events" in text:
                 self.finish_header()
+            elif not self.header_done:
+                self._header_comment(text)
             return None
         prefix, sep, rest = text.partition(":")
         if not sep or len(prefix) != 1:
@@ -532,6 +576,22 @@ class EvemuParser:
             raise self._error(f"bad number in {text[:60]!r}: {exc}") from exc
         return None
 
+    def _header_comment(self, text: str) -> None:
+        """evemu-record's description block: the axes' values at the start ("#   Value")."""
+        if VALUES_MARK in text:
+            self._values_marked = True
+        elif _OLD_OURS_MARK in text:
+            self._old_ours = True
+        elif match := _COMMENT_TYPE.match(text):
+            self._comment_type, self._comment_code = int(match.group(1)), None
+        elif match := _COMMENT_CODE.match(text):
+            self._comment_code = int(match.group(1))
+        elif (match := _COMMENT_VALUE.match(text)) and self._comment_type == EV_ABS:
+            value = int(match.group(1))
+            code = self._comment_code
+            if code is not None and code <= _ABS_MAX and INT32_MIN <= value <= INT32_MAX:
+                self._values[code] = value
+
     def _set_bits(self, target: set[int], byte_index: int, value: int, limit: int, what: str):
         if not value:
             return
@@ -594,9 +654,11 @@ def parse_file(path: str | os.PathLike[str]) -> tuple[EvemuDevice, list[Recorded
     """Whole recording from a regular file, read in chunks (linear time). Raises EvemuError
     naming FILE:LINE, or OSError naming the file."""
     name = str(path)
-    with open(path, "rb") as fp:
-        if not stat.S_ISREG(os.fstat(fp.fileno()).st_mode):
-            raise OSError(errno.EINVAL, f"evemu recording {name}: not a regular file")
+    try:
+        fd = untrusted.open_regular(path, MAX_FILE_BYTES)
+    except untrusted.UntrustedInputError as exc:
+        raise OSError(errno.EINVAL, f"evemu recording {name}: {exc.message}") from None
+    with open(fd, "rb") as fp:
         return _parse_chunks(iter(lambda: fp.read(_FILE_CHUNK), b""), name)
 
 
@@ -663,6 +725,7 @@ class EvemuSource:
     # -- reading ------------------------------------------------------------------------
     def _read_header(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
+        said = False
         while not self._parser.header_done and not self._eof:
             if self._stream:
                 left = deadline - time.monotonic()
@@ -672,8 +735,15 @@ class EvemuSource:
                         f"{self._name}: no complete evemu header within {timeout_s:.0f} s "
                         "(is evemu-record running at the other end?)",
                     )
-                ready, _, _ = select.select([self._fd], [], [], left)
-                if not ready:
+                if not said and not untrusted.wait_readable(self._fd, 0.0):
+                    said = True  # the one documented wait at start-up: said, and SIGTERM ends it
+                    log.warning(
+                        "%s: waiting for a writer on %s (up to %.0f s; Ctrl-C to stop)",
+                        self._name,
+                        "stdin" if self._name == "stdin" else "FIFO",
+                        left,
+                    )
+                if not untrusted.wait_readable(self._fd, left):
                     continue
             self._pull()
             if self._error is not None and not self._parser.header_done:
@@ -848,10 +918,18 @@ def open_evemu_source(
         fd = os.dup(0)
         name = "stdin"
     else:
+        # Non-blocking: a FIFO opens at once even with no writer yet (the header wait then says
+        # so); a device (/dev/zero), a folder or a socket is refused unread.
         try:
-            fd = os.open(path, os.O_RDONLY)
+            fd, _fifo = untrusted.open_stream(path, MAX_FILE_BYTES)
+        except untrusted.UntrustedInputError as exc:
+            raise OSError(
+                errno.EINVAL, f"evemu recording {untrusted.short_path(path)}: {exc.message}"
+            ) from None
         except OSError as exc:
-            raise OSError(exc.errno, f"evemu recording {path}: {exc.strerror}") from exc
+            raise OSError(
+                exc.errno, f"evemu recording {untrusted.short_path(path)}: {exc.strerror}"
+            ) from exc
         name = path
     try:
         return EvemuSource(fd, name=name, speed=speed, loop=loop, **kwargs)  # type: ignore[arg-type]
