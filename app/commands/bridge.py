@@ -259,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     log_dir, problem = _check_paths(args)
+    problem = problem or _check_mode(args.mode)
     if problem:
         print(f"bridge: {problem}", file=sys.stderr)
         return 2
@@ -384,6 +385,9 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
                     file=sys.stderr,
                 )
                 exit_code = 3
+        elif mode_problem := vehicle_mode_problem(config.mode, core.link):
+            print(f"bridge: {mode_problem}", file=sys.stderr)
+            exit_code = 2
         else:
             next_status = time.monotonic()
             while not stop.is_set():
@@ -410,6 +414,62 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
             if status is not None and status.path:
                 print(f"bridge: session log {status.path} ({status.rows_written} rows)")
     return exit_code
+
+
+def known_mode_names() -> list[str]:
+    """Every flight-mode name --mode may give before the autopilot is known: PX4's (AUTO.LAND
+    or LAND), ArduPilot's for copters, planes, rovers and subs, and the manual-throttle alias."""
+    from pymavlink import mavutil
+
+    from app.core.link import MANUAL_THROTTLE, mode_names
+
+    names = set(mode_names("px4")) | set(mavutil.px4_map)
+    for mav_type in (
+        mavutil.mavlink.MAV_TYPE_QUADROTOR,
+        mavutil.mavlink.MAV_TYPE_FIXED_WING,
+        mavutil.mavlink.MAV_TYPE_GROUND_ROVER,
+        mavutil.mavlink.MAV_TYPE_SUBMARINE,
+    ):
+        names |= set(mavutil.mode_mapping_byname(mav_type) or {})
+    return [*sorted(names), MANUAL_THROTTLE]
+
+
+def _check_mode(mode: str | None) -> str:
+    """The --mode name checked against every autopilot's table before anything starts."""
+    if mode is None:
+        return ""
+    name = mode.strip()
+    if not name:
+        return "--mode '': give a flight-mode name, or leave --mode out to keep the vehicle's mode"
+    known = known_mode_names()
+    if name.upper() in known or name.lower() in known:
+        return ""
+    shown = name if len(name) <= 40 and name.isprintable() else f"{name[:40]!r}..."
+    return f"--mode {shown}: neither PX4 nor ArduPilot has this mode; one of: {', '.join(known)}"
+
+
+def vehicle_mode_problem(mode: str | None, link) -> str:
+    """Once the vehicle is known: "" when its autopilot has `mode` (or the table is unknown),
+    else the line naming the vehicle's own modes."""
+    if not mode or link is None:
+        return ""
+    from app.core.link import LinkError
+    from app.core.link.telemetry import resolve_mode_name
+
+    names = link.mode_names()
+    if not names:
+        return ""
+    vehicle = link.vehicle()
+    try:
+        name = resolve_mode_name(mode, vehicle.autopilot)
+    except LinkError as exc:
+        return f"--mode {mode}: {exc}"
+    if name in names or f"AUTO.{name.removeprefix('AUTO.')}" in names:
+        return ""
+    return (
+        f"--mode {mode}: vehicle system {vehicle.system_id} ({vehicle.autopilot}) has no such "
+        f"mode; its modes: {', '.join(names)}"
+    )
 
 
 def _check_paths(args: argparse.Namespace) -> tuple[Path | None, str]:

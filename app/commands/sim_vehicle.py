@@ -102,12 +102,28 @@ def client_hint(url: str) -> str:
     return f"connect the other end of {url}"
 
 
+def _port_zero(url: str) -> bool:
+    """udpin:/udpout:/udp:/tcpin:/tcp:HOST:0 (the motion output refuses port 0 the same way)."""
+    kind, sep, rest = url.strip().partition(":")
+    if not sep or kind.lower() not in ("udpin", "udpout", "udp", "tcpin", "tcp"):
+        return False
+    port = rest.rpartition(":")[2].strip()
+    return port.isdigit() and int(port) == 0
+
+
 def handler(args: argparse.Namespace) -> int:
     if not (args.rc_loss > 0 and math.isfinite(args.rc_loss)):
         print(f"sim-vehicle: --rc-loss {args.rc_loss}: must be a positive number", file=sys.stderr)
         return 2
     if not 1 <= args.system_id <= 255 or not 1 <= args.gcs_system_id <= 255:
         print("sim-vehicle: --system-id and --gcs-system-id must be 1..255", file=sys.stderr)
+        return 2
+    if _port_zero(args.mavlink):
+        print(
+            f"sim-vehicle: --mavlink {args.mavlink}: port 0 is a random free port that no ground "
+            "station would know; give a port 1..65535",
+            file=sys.stderr,
+        )
         return 2
     vehicle = SimVehicle(
         args.mavlink,

@@ -194,3 +194,65 @@ def test_analyze_of_an_empty_name_says_so(tmp_path):
     assert proc.returncode == 1
     line = one_line(proc.stderr)
     assert "empty" in line and "directory" not in line
+
+
+# ---------------------------------------------------------------------- case 11: CLI odds
+
+
+def test_an_empty_mode_is_refused_not_ignored():
+    proc = run_cli("bridge", "--source", "demo", "--duration", "1", "--mode", "")
+    assert proc.returncode == 2
+    assert "--mode ''" in one_line(proc.stderr)
+
+
+def test_a_mode_no_autopilot_has_fails_before_connect_with_the_list():
+    proc = run_cli(
+        "bridge", "--mavlink", "udpout:127.0.0.1:9", "--connect-timeout", "20", "--mode", "FOO"
+    )
+    assert proc.returncode == 2
+    line = one_line(proc.stderr)
+    assert "neither PX4 nor ArduPilot has this mode" in line
+    assert "POSCTL" in line and "ALT_HOLD" in line
+    assert proc.elapsed < 10  # type: ignore[attr-defined]  # not after the 20 s connect wait
+
+
+def test_a_mode_the_connected_autopilot_lacks_fails_once_the_vehicle_is_known():
+    # ALT_HOLD is ArduPilot's; the built-in vehicle speaks as PX4.
+    proc = run_cli("bridge", "--source", "demo", "--duration", "20", "--mode", "ALT_HOLD")
+    assert proc.returncode == 2
+    line = one_line(proc.stderr)
+    assert "vehicle system 1 (px4) has no such mode; its modes:" in line and "POSCTL" in line
+    assert proc.elapsed < 15  # type: ignore[attr-defined]
+
+
+def test_sim_vehicle_on_port_0_is_refused_like_the_motion_output():
+    proc = run_cli("sim-vehicle", "--mavlink", "udpin:127.0.0.1:0", "--duration", "1")
+    assert proc.returncode == 2
+    assert "port 0" in one_line(proc.stderr)
+
+
+def test_refusals_and_command_results_are_printed_once(tmp_path):
+    from app.core.input import demo, evemu
+
+    recording = tmp_path / "off-centre.evemu"
+    head = evemu.format_description(evemu.device_from_info(demo.DEMO_STICK))
+    body = "".join(
+        f"E: 0.{i:06d} 0003 0000 0900\nE: 0.{i:06d} 0000 0000 0000\n"
+        for i in range(0, 900000, 4000)
+    )
+    recording.write_text(head + body)
+    proc = run_cli(
+        "bridge",
+        "--source",
+        f"evemu:{recording}",
+        "--engage",
+        "--duration",
+        "3",
+        "--mode",
+        "ACRO",  # PX4 has ACRO, the built-in vehicle refuses it: a failed command
+    )
+    text = proc.stdout + proc.stderr
+    waiting = [line for line in text.splitlines() if "auto-engage waiting: roll at" in line]
+    assert len(waiting) == 1, text
+    results = [line for line in text.splitlines() if "mode ACRO not supported" in line]
+    assert len(results) == 1, text

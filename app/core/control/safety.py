@@ -620,7 +620,7 @@ class SafetyArbiter:
         if key == self._last_notice_key:
             return
         self._last_notice_key = key
-        log.warning("%s", text)
+        log.info("%s", text)  # info: the notice itself reaches the operator (said once there)
         effects.notices.append(text)
 
     def _result(self, result: EngageResult) -> EngageResult:

@@ -269,5 +269,5 @@ class CommandQueue:
             if self._commands.get(cmd.command) is cmd:
                 del self._commands[cmd.command]
         if cmd.handle._resolve(result):
-            (log.info if result.ok else log.warning)("%s", result.text)
+            log.info("%s", result.text)  # the command_result event is what reaches the pilot
             self._emit("command_result", (cmd.name, result))

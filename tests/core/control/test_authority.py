@@ -177,7 +177,7 @@ def test_estop_before_auto_engage_cancels_it():
 
 def test_refusal_reasons_are_said_when_they_change_not_per_tick(caplog):
     rig = Rig(auto_engage=True)
-    with caplog.at_level(logging.WARNING, logger="app.core.control.safety"):
+    with caplog.at_level(logging.INFO, logger="app.core.control.safety"):
         rig.run(2_000, roll=0.33)  # 400 ticks off centre, the stick wobbling a little
         rig.run(2_000, roll=0.35)
     assert rig.state is SafetyState.DISENGAGED
