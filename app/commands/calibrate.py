@@ -103,7 +103,7 @@ def _ask(prompt: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.core import xdg
+    from app.core import untrusted, xdg
     from app.core.input.opener import open_sources
     from app.core.processing.calibration import (
         CalibrationCapture,
@@ -118,6 +118,14 @@ def run(args: argparse.Namespace) -> int:
         save_profile,
     )
 
+    if args.output is not None:
+        try:  # before the wizard: a FIFO or a device named as the profile is said now, not last
+            untrusted.check_output_file(args.output)
+        except untrusted.UntrustedInputError as exc:
+            print(
+                f"calibrate: -o {untrusted.short_path(args.output)}: {exc.message}", file=sys.stderr
+            )
+            return 2
     try:
         sources = open_sources(args.source, grab=args.grab)
     except (OSError, ValueError) as exc:

@@ -91,6 +91,13 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
+class PathError(OSError):
+    """An OSError whose text is its message alone (no "[Errno 22]" in front of a user's line)."""
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
 class WaitInterrupted(OSError):
     """SIGINT or SIGTERM arrived while waiting for data (`wait_readable`); `signum` says which."""
 
@@ -277,10 +284,13 @@ def display_path(path: str | os.PathLike[str]) -> str:
     os.listdir) become U+FFFD, so naming a badly named file never raises UnicodeEncodeError."""
     text = os.fspath(path)
     if isinstance(text, bytes):
-        return text.decode("utf-8", "replace")
-    if text.isascii():
-        return text
-    return text.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+        text = text.decode("utf-8", "replace")
+    elif not text.isascii():
+        text = text.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+    if len(text) > MAX_SHOWN_PATH_CHARS:  # a 4,000-character name stays a readable line
+        half = MAX_SHOWN_PATH_CHARS // 2 - 2
+        text = f"{text[:half]}...{text[-half:]} ({len(text)} characters)"
+    return text
 
 
 def is_regular_file(path: str | os.PathLike[str]) -> bool:
@@ -292,14 +302,11 @@ def is_regular_file(path: str | os.PathLike[str]) -> bool:
 
 
 def short_path(path: str | os.PathLike[str]) -> str:
-    """`display_path`, shortened in the middle past MAX_SHOWN_PATH_CHARS (a 4,000-character
-    name stays one readable line), with control characters shown escaped."""
+    """`display_path` (shortened in the middle past MAX_SHOWN_PATH_CHARS) with control
+    characters shown escaped, so a name with a newline stays one line."""
     text = display_path(path)
     if not text.isprintable():
         text = text.encode("unicode_escape").decode("ascii")
-    if len(text) > MAX_SHOWN_PATH_CHARS:
-        half = MAX_SHOWN_PATH_CHARS // 2 - 2
-        text = f"{text[:half]}...{text[-half:]} ({len(text)} characters)"
     return text
 
 
@@ -393,6 +400,11 @@ def prepare_directory(
         try:
             info = os.stat(probe)
         except FileNotFoundError:
+            if os.path.islink(probe):
+                where = "" if probe == target else f" ({short_path(probe)})"
+                raise UntrustedInputError(
+                    f"is a dangling symbolic link{where}, not a folder"
+                ) from None
             missing.append(probe)
             parent = probe.parent
             if parent == probe or len(missing) > max_new_levels:
@@ -446,6 +458,15 @@ def check_output_file(path: str | os.PathLike[str]) -> Path:
         raise UntrustedInputError("is a dangling symbolic link; give a regular file name")
     if len(target.name.encode("utf-8", "surrogateescape")) > 255:
         raise UntrustedInputError("has a file name longer than 255 bytes (the system's limit)")
+    missing = 0
+    probe = target.parent
+    while missing <= MAX_NEW_DIR_LEVELS and not os.path.lexists(probe):
+        missing += 1
+        probe = probe.parent
+    if missing > MAX_NEW_DIR_LEVELS:
+        raise UntrustedInputError(
+            f"needs more than {MAX_NEW_DIR_LEVELS} new folder levels; create its folder first"
+        )
     return target
 
 

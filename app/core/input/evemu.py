@@ -923,11 +923,11 @@ def open_evemu_source(
         try:
             fd, _fifo = untrusted.open_stream(path, MAX_FILE_BYTES)
         except untrusted.UntrustedInputError as exc:
-            raise OSError(
+            raise untrusted.PathError(
                 errno.EINVAL, f"evemu recording {untrusted.short_path(path)}: {exc.message}"
             ) from None
         except OSError as exc:
-            raise OSError(
+            raise untrusted.PathError(
                 exc.errno, f"evemu recording {untrusted.short_path(path)}: {exc.strerror}"
             ) from exc
         name = path
