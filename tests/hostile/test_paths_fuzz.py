@@ -80,7 +80,7 @@ def _prepare(kind: str, paths: dict[str, str]) -> str:
 
 
 @settings(
-    max_examples=30,
+    max_examples=45,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
