@@ -132,6 +132,15 @@ def run_gui(args: argparse.Namespace) -> int:
     if args.screenshot is not None and args.screenshot.suffix.lower() != ".png":
         print(f"motion-cockpit: --screenshot {args.screenshot}: give a .png file", file=sys.stderr)
         return 2
+    if args.screenshot is not None:
+        from app.core import untrusted
+
+        try:  # before the window opens: a FIFO named as the picture would block Qt's save
+            untrusted.check_output_file(args.screenshot)
+        except untrusted.UntrustedInputError as exc:
+            shown = untrusted.short_path(args.screenshot)
+            print(f"motion-cockpit: --screenshot {shown}: {exc.message}", file=sys.stderr)
+            return 2
     no_screen = not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY")
     if args.screenshot is not None and no_screen:
         # Screenshots work without a screen: render offscreen.

@@ -27,6 +27,7 @@ from __future__ import annotations
 import errno
 import itertools
 import json
+import math
 import os
 import re
 import select
@@ -375,11 +376,12 @@ def wait_readable(fd: int, timeout_s: float) -> bool:
                 # (KeyboardInterrupt) and SIGTERM (exit) already end it, SIG_IGN is a choice.
                 if callable(current) and current is not signal.default_int_handler:
                     saved[sig] = signal.signal(sig, _raise_interrupted)
+        poller = select.poll()  # not select(): an fd above 1023 is fine
+        poller.register(fd, select.POLLIN | select.POLLPRI)
         while True:
             left = deadline - time.monotonic()
-            ready, _, _ = select.select([fd], [], [], max(0.0, left))
-            if ready:
-                return True
+            if poller.poll(max(0, math.ceil(left * 1000))):
+                return True  # data, or its end (POLLHUP / POLLERR come with any mask)
             if left <= 0:
                 return False
     finally:
