@@ -35,6 +35,7 @@ import signal
 import stat
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -353,21 +354,34 @@ def open_stream(path: str | os.PathLike[str], max_bytes: int) -> tuple[int, bool
 
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_WAIT_SLICE_S = 0.25
 
 
-def _raise_interrupted(signum: int, _frame: object) -> None:
-    raise WaitInterrupted(signum)
-
-
-def wait_readable(fd: int, timeout_s: float) -> bool:
+def wait_readable(
+    fd: int, timeout_s: float, *, announce: Callable[[], None] | None = None
+) -> bool:
     """Wait up to `timeout_s` for `fd` to have data (or its end); True when it has. On the main
     thread SIGINT and SIGTERM end the wait: as they would anyway with the default handlers, and
     with WaitInterrupted where the process's handler only wakes its main loop (the bridge),
     which would otherwise sit out the whole timeout. Such a process still gets the signal's
-    byte on its signal.set_wakeup_fd pipe (the C handler writes it)."""
+    byte on its signal.set_wakeup_fd pipe (the C handler writes it). `announce` is called once
+    when there is nothing to read yet, after those handlers are in place: a signal sent on
+    seeing what it says ends the wait."""
     deadline = time.monotonic() + max(0.0, timeout_s)
     main = threading.current_thread() is threading.main_thread()
     saved: dict[int, Any] = {}
+    arrived: list[int] = []
+    in_poll = [False]  # raise only out of poll(), never out of `announce` (logging eats it)
+
+    def interrupted(signum: int, _frame: object) -> None:
+        arrived.append(signum)
+        if in_poll[0]:
+            raise WaitInterrupted(signum)
+
+    def check() -> None:
+        if arrived:
+            raise WaitInterrupted(arrived[0])
+
     try:
         if main:
             for sig in _STOP_SIGNALS:
@@ -375,14 +389,26 @@ def wait_readable(fd: int, timeout_s: float) -> bool:
                 # Only a handler that lets the wait go on is replaced: the default SIGINT
                 # (KeyboardInterrupt) and SIGTERM (exit) already end it, SIG_IGN is a choice.
                 if callable(current) and current is not signal.default_int_handler:
-                    saved[sig] = signal.signal(sig, _raise_interrupted)
+                    saved[sig] = signal.signal(sig, interrupted)
         poller = select.poll()  # not select(): an fd above 1023 is fine
         poller.register(fd, select.POLLIN | select.POLLPRI)
+        if announce is not None and not poller.poll(0):
+            announce()
         while True:
+            check()
             left = deadline - time.monotonic()
-            if poller.poll(max(0, math.ceil(left * 1000))):
+            in_poll[0] = True
+            try:
+                check()
+                # In slices: a signal landing just before the syscall (no EINTR) waits 0.25 s.
+                ready = poller.poll(max(0, math.ceil(min(left, _WAIT_SLICE_S) * 1000)))
+            finally:
+                in_poll[0] = False
+            if ready:
+                check()
                 return True  # data, or its end (POLLHUP / POLLERR come with any mask)
             if left <= 0:
+                check()
                 return False
     finally:
         for sig, handler in saved.items():

@@ -735,16 +735,20 @@ class EvemuSource:
                         f"{self._name}: no complete evemu header within {timeout_s:.0f} s "
                         "(is evemu-record running at the other end?)",
                     )
-                if not said and not untrusted.wait_readable(self._fd, 0.0):
-                    said = True  # the one documented wait at start-up: said, and SIGTERM ends it
+
+                def say(left: float = left) -> None:
+                    # The one documented wait at start-up: said once, and SIGTERM ends it.
                     log.warning(
                         "%s: waiting for a writer on %s (up to %.0f s; Ctrl-C to stop)",
                         self._name,
                         "stdin" if self._name == "stdin" else "FIFO",
                         left,
                     )
-                if not untrusted.wait_readable(self._fd, left):
+
+                if not untrusted.wait_readable(self._fd, left, announce=None if said else say):
+                    said = True
                     continue
+                said = True
             self._pull()
             if self._error is not None and not self._parser.header_done:
                 raise self._error  # a broken header: the source never opens
