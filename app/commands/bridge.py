@@ -111,7 +111,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "autopilot heard (never id 0, never a ground station)",
     )
     p.add_argument("--duration", type=seconds, metavar="S", help="stop after S seconds")
-    p.add_argument("--log", type=Path, metavar="DIR", help="write a CSV session log into DIR")
+    p.add_argument(
+        "--log",
+        metavar="DIR",
+        help="write a CSV session log into DIR (a writable folder; at most 16 missing levels "
+        "are created)",
+    )
     p.add_argument("--send-mode", choices=SEND_MODES, default="on-change")
     p.add_argument(
         "--rate",
@@ -264,6 +269,11 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    log_dir, problem = _check_paths(args)
+    problem = problem or _check_mode(args.mode)
+    if problem:
+        print(f"bridge: {problem}", file=sys.stderr)
+        return 2
     sources = args.source or ["demo"]
     # The demo pilot flies a manual-throttle circuit; PX4's default Position mode would hold
     # altitude and the circuit would barely climb.
@@ -282,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
         failsafe_action=args.failsafe,
         stale_after_s=args.stale_after,
         grab=args.grab,
-        log_dir=args.log,
+        log_dir=log_dir,
         motion_out=args.motion_out,
         motion_config=args.motion_config,
         auto_engage=args.engage,
@@ -349,8 +359,11 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
     try:
         core.start()
     except CoreError as exc:
+        from app.core.untrusted import WaitInterrupted
+
         print(f"bridge: {exc}", file=sys.stderr)
-        return 2
+        # SIGINT / SIGTERM while waiting for a writer on an evemu FIFO: the documented clean exit.
+        return 0 if isinstance(exc.__cause__, WaitInterrupted) else 2
 
     def wait_and_handle_signals(timeout_s: float) -> None:
         """The main thread's only wait: up to `timeout_s` for a signal, then act on it (and on
@@ -399,6 +412,9 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
                     file=sys.stderr,
                 )
                 exit_code = 3
+        elif mode_problem := vehicle_mode_problem(config.mode, core.link):
+            print(f"bridge: {mode_problem}", file=sys.stderr)
+            exit_code = 2
         else:
             next_status = time.monotonic()
             while not stop.is_set():
@@ -425,6 +441,81 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
             if status is not None and status.path:
                 print(f"bridge: session log {status.path} ({status.rows_written} rows)")
     return exit_code
+
+
+def known_mode_names() -> list[str]:
+    """Every flight-mode name --mode may give before the autopilot is known: PX4's (AUTO.LAND
+    or LAND), ArduPilot's for copters, planes, rovers and subs, and the manual-throttle alias."""
+    from pymavlink import mavutil
+
+    from app.core.link import MANUAL_THROTTLE, mode_names
+
+    names = set(mode_names("px4")) | set(mavutil.px4_map)
+    for mav_type in (
+        mavutil.mavlink.MAV_TYPE_QUADROTOR,
+        mavutil.mavlink.MAV_TYPE_FIXED_WING,
+        mavutil.mavlink.MAV_TYPE_GROUND_ROVER,
+        mavutil.mavlink.MAV_TYPE_SUBMARINE,
+    ):
+        names |= set(mavutil.mode_mapping_byname(mav_type) or {})
+    return [*sorted(names), MANUAL_THROTTLE]
+
+
+def _check_mode(mode: str | None) -> str:
+    """The --mode name checked against every autopilot's table before anything starts."""
+    if mode is None:
+        return ""
+    name = mode.strip()
+    if not name:
+        return "--mode '': give a flight-mode name, or leave --mode out to keep the vehicle's mode"
+    known = known_mode_names()
+    if name.upper() in known or name.lower() in known:
+        return ""
+    shown = name if len(name) <= 40 and name.isprintable() else f"{name[:40]!r}..."
+    return f"--mode {shown}: neither PX4 nor ArduPilot has this mode; one of: {', '.join(known)}"
+
+
+def vehicle_mode_problem(mode: str | None, link) -> str:
+    """Once the vehicle is known: "" when its autopilot has `mode` (or the table is unknown),
+    else the line naming the vehicle's own modes."""
+    if not mode or link is None:
+        return ""
+    from app.core.link import LinkError
+    from app.core.link.telemetry import resolve_mode_name
+
+    names = link.mode_names()
+    if not names:
+        return ""
+    vehicle = link.vehicle()
+    try:
+        name = resolve_mode_name(mode, vehicle.autopilot)
+    except LinkError as exc:
+        return f"--mode {mode}: {exc}"
+    if name in names or f"AUTO.{name.removeprefix('AUTO.')}" in names:
+        return ""
+    return (
+        f"--mode {mode}: vehicle system {vehicle.system_id} ({vehicle.autopilot}) has no such "
+        f"mode; its modes: {', '.join(names)}"
+    )
+
+
+def _check_paths(args: argparse.Namespace) -> tuple[Path | None, str]:
+    """The paths the options name, checked before anything starts: (the log folder, "") or
+    (None, the one-line problem naming the option)."""
+    from app.core import untrusted
+
+    if args.motion_config is not None and args.motion_out is None:
+        return None, (
+            f"--motion-config {untrusted.short_path(args.motion_config)} needs --motion-out: "
+            "without a platform output nothing reads it"
+        )
+    if args.log is None:
+        return None, ""
+    try:
+        return untrusted.prepare_directory(args.log), ""
+    except untrusted.UntrustedInputError as exc:
+        shown = untrusted.short_path(args.log) if args.log else "''"
+        return None, f"--log {shown}: {exc.message}"
 
 
 def _mode_note(request: tuple[str, str], demo_mode: bool) -> str:
