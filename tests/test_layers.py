@@ -2,8 +2,9 @@
 
 Reads every module under app/ with `ast` (module-level and function-level imports alike, since
 a lazy import is still a dependency), then checks each import against the allowed-dependency
-table of docs/architecture.md and looks for cycles between modules. Also imports every module,
-so a cycle that Python would trip over at import time fails here too.
+table of docs/architecture.md and looks for cycles between modules (among imports that run:
+the window's controllers name `MainWindow` under `if TYPE_CHECKING:` only). Also imports every
+module, so a cycle that Python would trip over at import time fails here too.
 """
 
 from __future__ import annotations
@@ -50,11 +51,26 @@ def all_modules() -> dict[str, Path]:
     return {module_name(p): p for p in sorted(APP.rglob("*.py"))}
 
 
-def imports_of(path: Path, name: str) -> set[str]:
+def _type_only_nodes(tree: ast.AST) -> set[ast.AST]:
+    """Import nodes under `if TYPE_CHECKING:`: they never run, they only name a type."""
+    nodes: set[ast.AST] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            for child in node.body:
+                nodes.update(ast.walk(child))
+    return nodes
+
+
+def imports_of(path: Path, name: str, *, type_only: bool = True) -> set[str]:
+    """The project modules `path` imports; `type_only=False` leaves out the imports under
+    `if TYPE_CHECKING:` (a controller naming its owner's type is no runtime dependency)."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
+    skipped = set() if type_only else _type_only_nodes(tree)
     for node in ast.walk(tree):
+        if node in skipped:
+            continue
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -87,11 +103,11 @@ def core_layer(module: str) -> str | None:
     return module.split(".")[2]
 
 
-def graph() -> dict[str, set[str]]:
+def graph(*, type_only: bool = True) -> dict[str, set[str]]:
     modules = all_modules()
     edges: dict[str, set[str]] = {}
     for name, path in modules.items():
-        targets = {resolve(imp, modules) for imp in imports_of(path, name)}
+        targets = {resolve(imp, modules) for imp in imports_of(path, name, type_only=type_only)}
         edges[name] = {t for t in targets if t is not None and t != name}
     return edges
 
@@ -145,7 +161,8 @@ def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
 
 
 def test_no_import_cycles() -> None:
-    cycle = find_cycle(graph())
+    # Layers count type-only imports too (above); a cycle needs imports that run.
+    cycle = find_cycle(graph(type_only=False))
     assert cycle is None, "import cycle: " + " -> ".join(cycle or [])
 
 
@@ -165,3 +182,15 @@ def test_the_layer_rule_sees_a_violation(tmp_path: Path) -> None:
 @pytest.mark.parametrize("name", sorted(set(all_modules()) - {"app.__main__"}))  # runs the CLI
 def test_every_module_imports(name: str) -> None:
     importlib.import_module(name)
+
+
+def test_only_imports_under_type_checking_are_left_out_of_the_cycle_graph(tmp_path) -> None:
+    source = tmp_path / "owner.py"
+    source.write_text(
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    from app.main_window import MainWindow\n"
+        "def later():\n    from app.settings import GuiSettings\n"
+    )
+    assert imports_of(source, "app.owner") >= {"app.main_window", "app.settings"}
+    runtime = imports_of(source, "app.owner", type_only=False)
+    assert "app.settings" in runtime and "app.main_window" not in runtime
