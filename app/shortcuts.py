@@ -6,7 +6,9 @@
   application-wide shortcut that lives on the main window alone is blocked while a modal dialog
   shadows it.
 - `KeyHold` turns "key held down" into begin / cancel calls, ignoring auto-repeat, so arming by
-  keyboard takes the same deliberate hold as the button.
+  keyboard takes the same deliberate hold as the button. X11 repeats that Qt leaves unmarked
+  reach the hold as release/press pairs; HoldButton treats a press right after a release as the
+  same hold (KEY_REPEAT_GRACE_MS).
 GUI thread only; emits operator requests, never decides safety.
 """
 
