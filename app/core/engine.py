@@ -259,7 +259,9 @@ class CockpitCore:
         try:
             for spec in cfg.sources:
                 try:
-                    sources = open_sources(spec, input_dir=cfg.input_dir, grab=cfg.grab)
+                    sources = open_sources(
+                        spec, input_dir=cfg.input_dir, grab=cfg.grab, vehicle=self._vehicle_now
+                    )
                 except OSError as exc:
                     if spec != "evdev" or exc.errno != errno.ENODEV:
                         raise
@@ -282,6 +284,11 @@ class CockpitCore:
         if cfg.log_dir is not None:
             self.start_log(cfg.log_dir)
         self._started = True
+
+    def _vehicle_now(self) -> VehicleState | None:
+        """The vehicle as the current link last saw it (for the demo pilot; never blocks)."""
+        link = self.link
+        return link.vehicle() if link is not None else None
 
     def _start_sim_vehicle(self) -> None:
         from app.core.sim.vehicle import SimVehicle

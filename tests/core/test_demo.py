@@ -64,15 +64,15 @@ def test_starts_at_rest_with_throttle_closed_long_enough_to_engage(cycle):
 
 def test_flies_take_off_turns_both_ways_and_lands(cycle):
     stick, thr, ped = cycle["demo:stick"], cycle["demo:throttle"], cycle["demo:pedals"]
-    assert _high(_values(thr, 6, 9, 14)) > 170  # take-off and climb
-    assert _high(_values(stick, 1, 10, 13)) > 540  # pull back to climb (higher raw)
+    assert _high(_values(thr, 6, 7, 13)) > 140  # take-off and climb
+    assert _high(_values(stick, 1, 53.5, 58)) > 520  # a touch of back stick in the flare
     right_roll = _values(stick, 0, 22, 26)
     left_roll = _values(stick, 0, 34, 38)
     assert _low(right_roll) > 650 and _high(left_roll) < 420
     assert _low(_values(ped, 7, 22, 26)) > 600  # coordinated right rudder
     assert _high(_values(ped, 7, 34, 38)) < 420
-    assert _values(thr, 6, 46, 52)[-1] == 0  # landed, throttle closed
-    assert min(_values(ped, 0, 53, 55)) > 350  # toe brakes on roll-out
+    assert _values(thr, 6, 58.5, 61)[-1] == 0  # landed, throttle closed
+    assert min(_values(ped, 0, 61, 63)) > 350  # toe brakes on roll-out
 
 
 def test_spikes_are_single_sample_excursions(cycle):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import errno
 
 from app.core.input import devices
-from app.core.input.demo import demo_sources
+from app.core.input.demo import VehicleView, demo_sources
 from app.core.input.evdev_source import EvdevSource, open_evdev_source
 from app.core.input.evemu import open_evemu_source
 from app.core.input.log_replay import open_log_sources
@@ -20,10 +20,15 @@ SPEC_FORMS = (
 
 
 def open_sources(
-    spec: str, *, input_dir: str = devices.DEFAULT_INPUT_DIR, grab: bool = False
+    spec: str,
+    *,
+    input_dir: str = devices.DEFAULT_INPUT_DIR,
+    grab: bool = False,
+    vehicle: VehicleView | None = None,
 ) -> list[Source]:
     """Sources for a command-line spec (see SPEC_FORMS). Raises ValueError / OSError with a message
-    that names the spec and the fix."""
+    that names the spec and the fix. `vehicle` (the vehicle as telemetry shows it) lets the demo
+    pilot fly on the vehicle's climb and altitude and wait for its arm."""
     kind, sep, arg = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "evdev" and not sep:
@@ -56,7 +61,7 @@ def open_sources(
             raise ValueError(f"source {spec!r}: give a recording file, or - for stdin")
         return [open_evemu_source(arg)]
     if kind == "demo" and not arg:
-        return list(demo_sources())
+        return list(demo_sources(vehicle=vehicle))
     if kind == "log":
         if not arg:
             raise ValueError(f"source {spec!r}: give a session log file (log:FILE.csv)")
