@@ -195,6 +195,7 @@ class MainWindow(QMainWindow):
         self.options = options or StartOptions(sources=tuple(settings.sources))
         self._core_factory = core_factory
         self._settings_file = settings_file
+        self.keep_settings = True  # False: nothing is written (a --screenshot run)
         self.core: Any | None = None
         self.input_thread: Any | None = None
         self._sources: tuple[str, ...] = self.options.sources
@@ -345,7 +346,7 @@ class MainWindow(QMainWindow):
             self, "Disengage", DISENGAGE_SHORTCUT, lambda: self._command("disengage")
         )
         self.disarm_action = window_shortcut(
-            self, "Disarm", DISARM_SHORTCUT, lambda: self._command("disarm")
+            self, "Disarm", DISARM_SHORTCUT, self.banner.disarm_button.click
         )
         # Arming by key is a hold, like the button: F7 down starts the fill, up cancels it.
         self.arm_key = KeyHold(
@@ -799,6 +800,8 @@ class MainWindow(QMainWindow):
         self.connections.set_status(status)
 
     def _save_settings(self) -> None:
+        if not self.keep_settings:
+            return
         try:
             save_settings(self.settings, self._settings_file)
         except OSError as exc:

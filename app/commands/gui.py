@@ -195,6 +195,8 @@ def run_gui(args: argparse.Namespace) -> int:
     app.setDesktopFileName("motion-cockpit")
     apply_theme(app)
     window = MainWindow(settings, options, settings_file=args.settings)
+    # A picture is no session of the user's: its size and tab never reach settings.json.
+    window.keep_settings = args.screenshot is None
     if args.tab is not None and not window.select_tab(args.tab):
         names = ", ".join(repr(n) for n in window.tab_names())
         print(f"motion-cockpit: --tab {args.tab!r}: no such tab; choose {names}", file=sys.stderr)

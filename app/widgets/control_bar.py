@@ -13,6 +13,7 @@ from PySide6.QtGui import QColor, QFont, QPainter, QPaintEvent, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from app.widgets import theme
+from app.widgets.value_label import signed
 
 FULL_DEFLECTION = 0.98  # |value| at or beyond this is "at the stop"
 _REPAINT_STEP = 0.002  # changes smaller than this are not worth a repaint
@@ -71,7 +72,7 @@ class ControlBar(QWidget):
         throttle and brakes in % ("54 %"); "—" for a control no device gives."""
         if not self._present:
             return "—"
-        return f"{self._value:+.2f}" if self._centred else f"{self._value * 100:.0f} %"
+        return signed(self._value) if self._centred else f"{self._value * 100:.0f} %"
 
     def is_present(self) -> bool:
         return self._present

@@ -12,6 +12,7 @@ from PySide6.QtGui import QColor, QPainter, QPaintEvent, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from app.widgets import theme
+from app.widgets.value_label import signed
 
 
 def _percent(value: float) -> str:
@@ -106,6 +107,6 @@ class PedalView(QWidget):
         painter.drawText(
             QRectF(0, self.height() - 22, self.width(), 20),
             Qt.AlignmentFlag.AlignCenter,
-            f"yaw {self._yaw:+.2f}",
+            f"yaw {signed(self._yaw)}",
         )
         painter.end()

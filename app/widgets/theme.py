@@ -44,7 +44,9 @@ def apply_theme(app: QApplication) -> None:
     """Load resources/cockpit.qss onto the application; the built-in look stays if it is missing."""
     path = xdg.resources_dir() / STYLE_SHEET_FILE
     try:
-        app.setStyleSheet(path.read_text(encoding="utf-8"))
+        # url() in a style sheet is relative to the working directory: the arrows' own folder.
+        sheet = path.read_text(encoding="utf-8").replace("%ARROWS%", path.parent.as_posix())
+        app.setStyleSheet(sheet)
     except OSError as exc:
         # Cosmetic only: the cockpit works without its style sheet.
         print(f"motion-cockpit: style sheet {path} not loaded ({exc.strerror}); using Qt defaults")

@@ -16,6 +16,12 @@ from PySide6.QtWidgets import QLabel, QSizePolicy, QWidget
 QWIDGETSIZE_MAX = (1 << 24) - 1
 
 
+def signed(value: float, decimals: int = 2) -> str:
+    """`value` with its sign ("+0.25", "-0.40"), never "-0.00": a value that rounds to zero is
+    shown as "+0.00" (adding 0.0 turns -0.0 into 0.0)."""
+    return f"{round(value, decimals) + 0.0:+.{decimals}f}"
+
+
 class ValueLabel(QLabel):
     """Right-aligned value text; `set_text` changes it without a layout pass unless it grew."""
 

@@ -20,7 +20,7 @@ from PySide6.QtWidgets import (
 
 from app.core.types import VehicleState
 from app.widgets.attitude_indicator import AttitudeIndicator
-from app.widgets.value_label import ValueLabel
+from app.widgets.value_label import ValueLabel, signed
 
 STATUSTEXT_LINES = 6
 _SEVERITY = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG")
@@ -83,7 +83,7 @@ class VehiclePanel(QWidget):
         _set_text(self.values["altitude"], f"{v.alt_m:.1f} m")
         speed = v.groundspeed if v.groundspeed else math.hypot(v.vx, v.vy)
         _set_text(self.values["speed"], f"{speed:.1f} m/s")
-        _set_text(self.values["climb"], f"{v.climb + 0.0:+.1f} m/s")
+        _set_text(self.values["climb"], f"{signed(v.climb, 1)} m/s")
         _set_text(self.values["mode"], v.mode or "—")
         self._set_flag("armed", "ARMED" if v.armed else "disarmed", "warn" if v.armed else "")
         if v.link_up:

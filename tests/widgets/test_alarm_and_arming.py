@@ -256,6 +256,8 @@ def test_engage_disengage_disarm_shortcuts(cockpit, qtbot):
     w.core.disengage = lambda: calls.append("disengage")
     w.core.disarm = lambda: calls.append("disarm")
     activate(qtbot, w)
+    w.timer.stop()  # the refresh would grey Disarm again (the vehicle is disarmed)
+    w.banner.disarm_button.setEnabled(True)  # F8 acts only while Disarm is offered
     for key in (Qt.Key.Key_F5, Qt.Key.Key_F6, Qt.Key.Key_F8):
         QTest.keyClick(w, key)
     assert calls == ["engage", "disengage", "disarm"]
