@@ -206,6 +206,7 @@ class MainWindow(QMainWindow):
         self._devices_key: tuple = ()
         self._last_log_error = ""
         self._engage_note = ""
+        self._engage_note_from_engage = False  # the note is the neutral check's refusal
         self._engage_note_until = 0.0
         self._last_state = ""
         self._core_started_at = 0.0
@@ -831,6 +832,7 @@ class MainWindow(QMainWindow):
         reason = getattr(result, "reason", "")
         # The neutral check's refusal stays on the banner until the state changes.
         self._engage_note = reason if status in ("refused", "pending") else ""
+        self._engage_note_from_engage = True
         self._engage_note_until = time.monotonic() + ENGAGE_NOTE_S
         if status == "refused":
             self.statusBar().showMessage(f"engage refused: {reason}", STATUS_MESSAGE_MS)
@@ -938,6 +940,7 @@ class MainWindow(QMainWindow):
         if not hold.ok:
             self.statusBar().showMessage(f"calibration refused: {hold.reason}", STATUS_MESSAGE_MS)
             self._engage_note = f"calibration refused: {hold.reason}"
+            self._engage_note_from_engage = False
             self._engage_note_until = time.monotonic() + ENGAGE_NOTE_S
             return
         wizard = CalibrationWizard(core, device_id, parent=self)
@@ -1010,12 +1013,15 @@ class MainWindow(QMainWindow):
         if self._engage_note and time.monotonic() > self._engage_note_until:
             self._engage_note = ""
         control = getattr(snap, "control", None)
+        if self._engage_note_from_engage and control is not None and control.engage_allowed:
+            self._engage_note = ""  # the refusal's cause is gone (the throttle is at zero now)
         reason = self._engage_note or snap.safety_reason
         if control is not None and not self._engage_note:
+            # Engaged, how it came about ("neutral check passed") is history: the status bar
+            # said it once; the banner keeps what is true now.
+            past = "" if state == "ENGAGED" else snap.safety_reason
             reason = " — ".join(
-                part
-                for part in (snap.safety_reason, control.estop_detail, control.next_step)
-                if part
+                part for part in (past, control.estop_detail, control.next_step) if part
             )
         self.banner.set_state(state, reason, armed=snap.vehicle.armed)
         self._refresh_alarm(snap)

@@ -146,3 +146,120 @@ def test_screenshot_run_leaves_the_settings_file_alone(tmp_path):
     assert (tmp_path / "shot.png").exists()
     assert settings.read_bytes() == before
     assert not list(tmp_path.glob(".settings-*"))
+
+
+# ---------------------------------------------------------------- words said once
+def _acked(statustext: str) -> str:
+    import time
+
+    from pymavlink.dialects.v20 import common as mav2
+
+    from app.core.link.commands import CommandQueue
+    from app.core.types import StatusText
+
+    said: list[StatusText] = []
+    queue = CommandQueue(
+        send=lambda *a: None,
+        emit=lambda *a: None,
+        statustexts=lambda: tuple(said),
+        target_system=lambda: 1,
+        retry_ns=10**9,
+        attempts=3,
+    )
+    handle = queue.start(
+        "set_mode", "mode STABILIZED", mav2.MAV_CMD_DO_SET_MODE, (1.0,), connected=True
+    )
+    said.append(StatusText(time.monotonic_ns(), 6, statustext))
+    queue.on_ack(mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_RESULT_ACCEPTED, time.monotonic_ns())
+    result = handle.wait(1.0)
+    assert result is not None
+    return result.text
+
+
+def test_a_command_answer_does_not_repeat_its_own_words():
+    assert _acked("mode STABILIZED") == "mode STABILIZED accepted"
+    assert _acked("Mode Stabilized") == "mode STABILIZED accepted"
+    assert _acked("Switched to stabilized") == "mode STABILIZED accepted: switched to stabilized"
+
+
+def test_the_estop_next_step_does_not_repeat_the_confirmation():
+    from app.core.control.safety import SafetyArbiter, SafetyConfig
+    from app.core.types import SafetyState, VehicleState
+
+    class Actions:
+        def __getattr__(self, name):
+            return lambda *a, **k: None
+
+    arbiter = SafetyArbiter(SafetyConfig(), Actions(), clock=lambda: 10**9)
+    arbiter.estop("test")
+    assert arbiter.state is SafetyState.ESTOP
+    arbiter.observe_vehicle(VehicleState(link_up=True, armed=False, t_heartbeat_ns=2 * 10**9))
+    arbiter.tick(3 * 10**9, VehicleState(link_up=True, armed=False, t_heartbeat_ns=2 * 10**9))
+    status = arbiter.status()
+    words = " — ".join(p for p in (status.estop_detail, status.next_step) if p)
+    assert words.lower().count("disarmed") <= 1, words
+    assert "Reset E-stop" in status.next_step
+
+
+@pytest.fixture
+def demo_window(qtbot, tmp_path):
+    from app.main_window import MainWindow, StartOptions
+    from app.settings import GuiSettings
+
+    made = []
+
+    def make():
+        w = MainWindow(
+            GuiSettings(), StartOptions(sources=("demo",)), settings_file=tmp_path / "s.json"
+        )
+        qtbot.addWidget(w)
+        w.resize(1280, 800)
+        w.show()
+        assert w.start_core(), w.startup_label.text()
+        made.append(w)
+        return w
+
+    yield make
+    for w in made:
+        w.stop_core()
+
+
+def test_engaged_banner_says_the_next_step_not_neutral_check_passed(demo_window, qtbot):
+    w = demo_window()
+    # The demo pilot rests (throttle zero: the vehicle is not armed) until the vehicle is known.
+    qtbot.waitUntil(lambda: w.core.snapshot().vehicle.link_up, timeout=10000)
+    qtbot.waitUntil(lambda: w.core.snapshot().control.engage_allowed, timeout=10000)
+    w.engage()
+    qtbot.waitUntil(lambda: w.banner.state() == "ENGAGED", timeout=10000)
+    qtbot.waitUntil(lambda: "Arm" in w.banner.reason(), timeout=5000)
+    assert "neutral check passed" not in w.banner.reason()
+    assert w.core.snapshot().safety_reason == "neutral check passed"  # the core still knows
+
+
+def test_an_engage_refusal_leaves_the_banner_once_its_cause_is_gone(demo_window, qtbot):
+    from dataclasses import replace
+
+    from app.core.control.safety import EngageResult
+
+    w = demo_window()
+    qtbot.waitUntil(lambda: w.core.snapshot().control.engage_allowed, timeout=10000)
+    real_snapshot = w.core.snapshot
+    refusing = [True]
+
+    def snapshot():
+        snap = real_snapshot()
+        if refusing[0]:  # the throttle is still up: the authority would refuse
+            return replace(snap, control=replace(snap.control, engage_allowed=False))
+        return snap
+
+    w.core.snapshot = snapshot
+    w.core.engage = lambda: EngageResult("refused", "throttle at 5 %, pull it to zero")
+    w.engage()
+    qtbot.waitUntil(lambda: w.banner.reason() == "throttle at 5 %, pull it to zero", timeout=3000)
+    count = w.refresh_count
+    qtbot.waitUntil(lambda: w.refresh_count > count + 3, timeout=3000)
+    assert w.banner.reason() == "throttle at 5 %, pull it to zero"  # stays while it holds
+    refusing[0] = False  # throttle pulled to zero: the authority would engage now
+    qtbot.waitUntil(lambda: "throttle at 5 %" not in w.banner.reason(), timeout=3000)
+    assert w.bars["throttle"].number_text() == "0 %"
+    assert "Engage" in w.banner.reason()  # the authority's own next step instead

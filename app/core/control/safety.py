@@ -861,10 +861,10 @@ class SafetyArbiter:
         if state is SafetyState.ESTOP:
             confirm = self._estop_now()
             if confirm == "confirmed":
-                return "vehicle disarmed: centre the sticks, throttle to zero, then Reset E-stop"
+                return "centre the sticks, throttle to zero, then Reset E-stop"
             if confirm == "link lost":
-                return "link lost, disarm NOT confirmed: check the vehicle before you go near it"
-            return "keep clear: waiting for the vehicle to confirm it is disarmed"
+                return "check the vehicle before you go near it"
+            return "keep clear of the vehicle"
         if state is SafetyState.FAILSAFE:
             fault = self._fault_text() or "control device back"
             action = self.config.failsafe_action

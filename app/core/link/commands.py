@@ -260,8 +260,9 @@ class CommandQueue:
         word = RESULT_WORDS.get(result, f"answered {result}")
         text = f"{cmd.verb} {word}"
         said = self._statustext_since(cmd.t_first_ns)
-        if said is not None:
-            text += f": {statustext_detail(said.text)}"
+        detail = statustext_detail(said.text) if said is not None else ""
+        if detail and detail.lower() not in text.lower():  # "mode X accepted: mode X": once
+            text += f": {detail}"
         self.finish(cmd, CommandResult(result == mavlink2.MAV_RESULT_ACCEPTED, text, result))
 
     def finish(self, cmd: PendingCommand, result: CommandResult) -> None:
