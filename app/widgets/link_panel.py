@@ -7,7 +7,8 @@ at 60 Hz, so they are `ValueLabel`s: a new value repaints the label, not the win
 from __future__ import annotations
 
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QGridLayout, QLabel, QWidget
+from PySide6.QtGui import QResizeEvent
+from PySide6.QtWidgets import QGridLayout, QLabel, QSizePolicy, QWidget
 
 from app.widgets.value_label import ValueLabel
 
@@ -16,12 +17,44 @@ def _fmt_ms(value: float | None) -> str:
     return "—" if value is None else f"{value:.2f} ms"
 
 
+class _UrlLabel(QLabel):
+    """The connection, elided in the middle to the width it gets ("udpout:127…:45123"), the
+    whole URL in its tooltip: a long URL must not widen the column (it pushed 1600-pixel
+    windows into the compact layout)."""
+
+    def __init__(self) -> None:
+        super().__init__("—")
+        self._full = "—"
+        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
+        self.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+
+    def set_text(self, text: str) -> None:
+        if text != self._full:
+            self._full = text
+            self.setToolTip(text)
+            self._elide()
+
+    def full_text(self) -> str:
+        return self._full
+
+    def _elide(self) -> None:
+        shown = self.fontMetrics().elidedText(
+            self._full, Qt.TextElideMode.ElideMiddle, max(40, self.width())
+        )
+        if shown != self.text():
+            self.setText(shown)
+
+    def resizeEvent(self, event: QResizeEvent) -> None:
+        super().resizeEvent(event)
+        self._elide()
+
+
 class LinkPanel(QWidget):
-    FIELDS = ("latency p50", "latency p99", "send rate", "frames sent", "bad datagrams", "url")
+    FIELDS = ("latency p50", "latency p99", "send rate", "frames sent", "bad datagrams")
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
-        self.values: dict[str, ValueLabel] = {}
+        self.values: dict[str, ValueLabel | _UrlLabel] = {}
         grid = QGridLayout(self)
         grid.setContentsMargins(0, 0, 0, 0)
         grid.setVerticalSpacing(2)
@@ -34,9 +67,18 @@ class LinkPanel(QWidget):
             self.values[name] = value
             grid.addWidget(caption, i, 0)
             grid.addWidget(value, i, 1, alignment=Qt.AlignmentFlag.AlignRight)
+        caption = QLabel("URL")
+        caption.setObjectName("caption")
+        url = _UrlLabel()
+        url.setObjectName("value")
+        self.values["url"] = url
+        row = len(self.FIELDS)
+        grid.addWidget(caption, row, 0)
+        grid.addWidget(url, row + 1, 0, 1, 2)
 
     def text_of(self, name: str) -> str:
-        return self.values[name].text()
+        value = self.values[name]
+        return value.full_text() if isinstance(value, _UrlLabel) else value.text()
 
     def set_values(
         self,

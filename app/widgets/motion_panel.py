@@ -28,6 +28,7 @@ from PySide6.QtWidgets import (
 from app.core.motion.output import MotionSnapshot
 from app.core.motion.pose import Pose
 from app.core.motion.washout import PRESET_NAMES
+from app.widgets.value_label import signed
 
 _VIEW_W, _VIEW_H = 360, 150
 _M_TO_PX = 400.0  # drawing scale: 0.1 m of travel = 40 px
@@ -68,8 +69,8 @@ _POSE_ROWS = (
 def format_pose_value(dof: str, value: float) -> str:
     """'+0.012 m' for translations, '+3.4 °' for angles (value in metres or radians)."""
     if dof in ("surge", "sway", "heave"):
-        return f"{value:+.3f} m"
-    return f"{math.degrees(value):+.1f} °"
+        return f"{signed(value, 3)} m"
+    return f"{signed(math.degrees(value), 1)} °"
 
 
 def status_text(snapshot: MotionSnapshot) -> tuple[str, str]:
@@ -166,13 +167,12 @@ class MotionPanel(QWidget):
             value = QLabel(format_pose_value(dof, 0.0))
             value.setProperty("role", "value")
             value.setAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
-            value.setMinimumWidth(120)
             row, col = i % 3, (i // 3) * 3  # column 2 is a gap between the two groups
             grid.addWidget(name, row, col)
             grid.addWidget(value, row, col + 1)
             self.value_labels[dof] = value
 
-        grid.setColumnMinimumWidth(2, 28)
+        grid.setColumnMinimumWidth(2, 16)
         grid.setHorizontalSpacing(10)
 
         self.view_label = QLabel()
@@ -185,15 +185,24 @@ class MotionPanel(QWidget):
         self.footer_label.setObjectName("footer")
         self.footer_label.setWordWrap(True)
 
-        middle = QHBoxLayout()
-        middle.addLayout(grid, 1)
-        middle.addWidget(self.view_label)
+        # The drawn view under the numbers, not beside them: side by side they made the panel
+        # (and so the middle column) too wide for three columns at 1440x900.
+        middle = QVBoxLayout()
+        middle.addLayout(grid)
+        middle.addWidget(self.view_label, 0, Qt.AlignmentFlag.AlignLeft)
         layout = QVBoxLayout(self)
         layout.addLayout(top)
         layout.addLayout(middle)
         layout.addLayout(self._bars_layout)
         layout.addWidget(self.footer_label)
         layout.addStretch(1)
+        # Each value as wide as its widest text, not more (measured in the panel's own style
+        # sheet's font, so once the labels are its children): the panel's width sets the
+        # middle column's, and a fixed 120 px each pushed 1440-pixel windows into compact.
+        for dof, value in self.value_labels.items():
+            value.ensurePolished()
+            widest = "-0.999 m" if dof in ("surge", "sway", "heave") else "-180.0 °"
+            value.setMinimumWidth(value.fontMetrics().horizontalAdvance(widest) + 8)
 
         self.park_button.clicked.connect(self.park_requested)
         self.resume_button.clicked.connect(self.resume_requested)

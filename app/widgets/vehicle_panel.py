@@ -46,8 +46,11 @@ class VehiclePanel(QWidget):
             value = ValueLabel("—")  # changes at 60 Hz without a layout pass
             value.setObjectName("bigValue")
             self.values[name] = value
+            # The value right under its caption (not across the column: compact layouts left
+            # them far apart), and the rows packed at the top.
             grid.addWidget(caption, (i // 2) * 2, i % 2)
-            grid.addWidget(value, (i // 2) * 2 + 1, i % 2, alignment=Qt.AlignmentFlag.AlignRight)
+            grid.addWidget(value, (i // 2) * 2 + 1, i % 2, alignment=Qt.AlignmentFlag.AlignLeft)
+        grid.setRowStretch(len(self.FIELDS) + 1, 1)
         self.statustext = QListWidget()
         self.statustext.setObjectName("statustext")
         self.statustext.setFocusPolicy(Qt.FocusPolicy.NoFocus)

@@ -263,3 +263,53 @@ def test_an_engage_refusal_leaves_the_banner_once_its_cause_is_gone(demo_window,
     qtbot.waitUntil(lambda: "throttle at 5 %" not in w.banner.reason(), timeout=3000)
     assert w.bars["throttle"].number_text() == "0 %"
     assert "Engage" in w.banner.reason()  # the authority's own next step instead
+
+
+# ---------------------------------------------------------------- widths and places
+def test_a_long_link_url_is_elided_and_never_widens_the_panel(qtbot):
+    from app.widgets.link_panel import LinkPanel
+
+    panel = LinkPanel()
+    qtbot.addWidget(panel)
+    url = "udpout:vehicle-over-the-long-radio-link.example.org:14550"
+    panel.set_values(
+        p50_ms=0.4, p99_ms=2.0, send_rate_hz=50, frames_sent=9, bad_datagrams=0, url=url
+    )
+    assert panel.minimumSizeHint().width() < 260
+    panel.resize(240, 300)
+    panel.show()
+    qtbot.waitExposed(panel)
+    label = panel.values["url"]
+    assert panel.text_of("url") == url and label.toolTip() == url
+    assert "…" in label.text() and label.text().startswith("udpout:")
+    assert label.fontMetrics().horizontalAdvance(label.text()) <= label.width()
+
+
+def test_compact_vehicle_values_sit_right_under_their_captions(qtbot):
+    from PySide6.QtWidgets import QLabel
+
+    from app.core.types import VehicleState
+    from app.widgets.vehicle_panel import VehiclePanel
+
+    panel = VehiclePanel()
+    qtbot.addWidget(panel)
+    panel.set_compact(True)
+    panel.resize(900, 330)  # a short, wide tab page: horizon beside the numbers
+    panel.show()
+    qtbot.waitExposed(panel)
+    panel.set_vehicle(VehicleState(link_up=True, alt_m=12.0, climb=-0.01, mode="STABILIZED"))
+    captions = {c.text().lower(): c for c in panel.findChildren(QLabel, "caption")}
+    for name in ("heading", "altitude", "climb", "mode"):
+        caption, value = captions[name], panel.values[name]
+        assert abs(value.x() - caption.x()) <= 4, name  # left edges line up
+        gap = value.y() - (caption.y() + caption.height())
+        assert 0 <= gap <= 12, (name, gap)  # right below, not across a stretched row
+    assert panel.text_of("climb") == "+0.0 m/s"  # and never "-0.0"
+
+
+def test_motion_values_never_show_negative_zero():
+    from app.widgets.motion_panel import format_pose_value
+
+    assert format_pose_value("heave", -0.0001) == "+0.000 m"
+    assert format_pose_value("roll", -0.0001) == "+0.0 °"
+    assert format_pose_value("surge", -0.25) == "-0.250 m"

@@ -132,3 +132,23 @@ def test_the_check_finds_cut_text_and_overlap(flying_window, qtbot):
     finally:
         layout.setSizeConstraint(QLayout.SizeConstraint.SetDefaultConstraint)
         w.setMinimumSize(1024, 600)
+
+
+@pytest.mark.parametrize("size", [(1440, 900), (1600, 1000)], ids=["1440x900", "1600x1000"])
+def test_three_columns_from_1440x900_as_the_docs_promise(flying_window, qtbot, size):
+    """docs/gui.md: the three columns from 1440×900 — flying, with the motion output live and
+    the link's URL shown (a long URL or the Motion panel's width once pushed 1600×1000 into
+    the compact layout)."""
+    w = flying_window
+    settle(qtbot, w, (1024, 600))
+    assert w.is_compact()
+    settle(qtbot, w, size)
+    qtbot.waitUntil(lambda: w.link.text_of("url").startswith("udpout:"), timeout=5000)
+    w.refresh()
+    QApplication.processEvents()
+    w.resize(size[0], size[1] - 1)  # measured again with every live text in place
+    w.resize(*size)
+    QApplication.processEvents()
+    assert not w.is_compact(), f"compact at {size}"
+    settle(qtbot, w, (1366, 768))
+    assert w.is_compact()
