@@ -61,9 +61,14 @@ class RangeBar(QWidget):
 
     def _own_text_width(self) -> int:
         self.ensurePolished()
-        # The widest the text can get: both ranges at the kernel's extremes.
-        widest = f"{self._lo}..{self._hi} / {self._lo}..{self._hi}"
+        # The widest the text can get: the measured range in the widest numbers the kernel's
+        # range holds ("20..1011" is wider than "0..1023": it was cut to "0..102").
         metrics = self.fontMetrics()
+        numbers = [str(self._lo), str(self._hi), "8" * len(str(abs(self._hi)))]
+        if self._lo < 0:
+            numbers.append("-" + "8" * len(str(abs(self._lo))))
+        number = max(numbers, key=metrics.horizontalAdvance)
+        widest = f"{number}..{number} / {self._lo}..{self._hi}"
         return (
             max(
                 metrics.horizontalAdvance(widest),
@@ -112,8 +117,13 @@ class RangeBar(QWidget):
         return f"{seen} / {self._lo}..{self._hi}"
 
     def text_fits(self) -> bool:
-        """True when the label and the widest range text are drawn unclipped at this width."""
-        return self.width() >= self._label_width() + PAINT_TRACK_MIN_PX + self._text_width()
+        """True when the label and the widest range text are drawn unclipped at this width,
+        and the text shown now fits the room kept for it."""
+        shown = self.fontMetrics().horizontalAdvance(self.range_text()) + GAP_PX
+        return (
+            self.width() >= self._label_width() + PAINT_TRACK_MIN_PX + self._text_width()
+            and shown <= self._text_width()
+        )
 
     def _x(self, track: QRectF, raw: float) -> float:
         return track.left() + (raw - self._lo) / (self._hi - self._lo) * track.width()

@@ -313,3 +313,27 @@ def test_motion_values_never_show_negative_zero():
     assert format_pose_value("heave", -0.0001) == "+0.000 m"
     assert format_pose_value("roll", -0.0001) == "+0.0 °"
     assert format_pose_value("surge", -0.25) == "-0.250 m"
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi", "seen"),
+    [
+        (0, 1023, (20, 1011)),
+        (0, 255, (10, 99)),
+        (-32768, 32767, (-9999, 9999)),
+        (0, 1023, (0, 1023)),
+    ],
+)
+def test_range_text_fits_whatever_the_measured_numbers(qtbot, lo, hi, seen):
+    """'20..1011 / 0..1023' is wider than '0..1023 / 0..1023': it was cut to '0..102'."""
+    from app.widgets.range_bar import RangeBar
+
+    holder = QWidget()
+    holder.setStyleSheet(_sheet())  # the cockpit's font decides the widths
+    bar = RangeBar("Roll (ABS_X)", lo, hi, holder)
+    qtbot.addWidget(holder)
+    holder.show()
+    bar.resize(bar.minimumSizeHint())
+    bar.set_range(*seen, seen[0])
+    assert bar.range_text().startswith(f"{seen[0]}..{seen[1]}")
+    assert bar.text_fits(), (bar.range_text(), bar.width())
