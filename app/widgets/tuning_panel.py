@@ -221,7 +221,10 @@ class TuningPanel(QWidget):
         self.plot.setMouseEnabled(x=False, y=False)
         self.plot.hideButtons()
         self.plot.showGrid(x=True, y=True, alpha=0.25)
-        self.plot.setLabel("bottom", "device input (calibrated, before invert)")
+        self.plot.setLabel("bottom", "calibrated input")
+        self.plot.setToolTip(
+            "Across: the device's calibrated input, before invert; up: what is sent"
+        )
         self.plot.setLabel("left", "output")
         self.plot.setMinimumWidth(180)
         self.identity_curve = self.plot.plot(
@@ -274,9 +277,11 @@ class TuningPanel(QWidget):
         right.addWidget(self.plot, 1)
         right.addWidget(self.save_button)
         right.addWidget(self.message)
+        # The form gets the larger share: half each cut a device's name in its box ("Motion
+        # Cockpit Demo Stic") while the square curve had room to spare.
         layout = QHBoxLayout(self)
-        layout.addLayout(left, 1)
-        layout.addLayout(right, 1)
+        layout.addLayout(left, 3)
+        layout.addLayout(right, 2)
         self._set_enabled(False)
 
     def set_message(self, text: str) -> None:

@@ -13,7 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PySide6.QtGui import QImage
-from PySide6.QtWidgets import QCheckBox, QDialogButtonBox, QDoubleSpinBox, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (
+    QApplication,
+    QCheckBox,
+    QDialogButtonBox,
+    QDoubleSpinBox,
+    QVBoxLayout,
+    QWidget,
+)
 
 from app.core import xdg
 from app.widgets.control_bar import ControlBar
@@ -337,3 +344,22 @@ def test_range_text_fits_whatever_the_measured_numbers(qtbot, lo, hi, seen):
     bar.set_range(*seen, seen[0])
     assert bar.range_text().startswith(f"{seen[0]}..{seen[1]}")
     assert bar.text_fits(), (bar.range_text(), bar.width())
+
+
+def test_at_1920x1080_the_tuning_device_box_shows_the_whole_name(demo_window, qtbot, qapp):
+    from app.widgets.theme import apply_theme
+
+    apply_theme(qapp)  # the cockpit's fonts decide what fits
+    try:
+        w = demo_window()
+        w.resize(1920, 1080)
+        assert w.select_tab("Tuning")
+        combo = w.tuning.device
+        qtbot.waitUntil(lambda: combo.count() == 3, timeout=10000)
+        qtbot.waitUntil(lambda: not w.is_compact(), timeout=5000)
+        QApplication.processEvents()
+        names = [combo.itemText(i) for i in range(combo.count())]
+        widest = max(combo.fontMetrics().horizontalAdvance(n) for n in names)
+        assert combo.width() >= widest + 24, (names, combo.width())  # text + the arrow
+    finally:
+        qapp.setStyleSheet("")
