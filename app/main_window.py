@@ -1039,6 +1039,7 @@ class MainWindow(QMainWindow):
                 bad_datagrams=stats.bad_datagrams,
                 url=snap.link_url,
             )
+            self.vehicle.set_latency(stats.latency_p50_ms, stats.latency_p99_ms)
         status = snap.log
         if status is not None:
             self.log_panel.set_log_status(

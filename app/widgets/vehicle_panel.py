@@ -50,7 +50,17 @@ class VehiclePanel(QWidget):
             # them far apart), and the rows packed at the top.
             grid.addWidget(caption, (i // 2) * 2, i % 2)
             grid.addWidget(value, (i // 2) * 2 + 1, i % 2, alignment=Qt.AlignmentFlag.AlignLeft)
-        grid.setRowStretch(len(self.FIELDS) + 1, 1)
+        # Compact layouts keep the Link panel behind a tab: the latency is shown here then.
+        row = len(self.FIELDS)
+        self.latency_caption = QLabel("LATENCY P50 / P99")
+        self.latency_caption.setObjectName("caption")
+        latency = ValueLabel("—")
+        latency.setObjectName("bigValue")
+        self.values["latency"] = latency
+        grid.addWidget(self.latency_caption, row, 0, 1, 2)
+        grid.addWidget(latency, row + 1, 0, 1, 2, alignment=Qt.AlignmentFlag.AlignLeft)
+        grid.setRowStretch(row + 2, 1)
+        self._show_latency(False)
         self.statustext = QListWidget()
         self.statustext.setObjectName("statustext")
         self.statustext.setFocusPolicy(Qt.FocusPolicy.NoFocus)
@@ -67,8 +77,21 @@ class VehiclePanel(QWidget):
         layout.addLayout(self._top, 3)
         layout.addWidget(self.statustext, 1)
 
+    def _show_latency(self, shown: bool) -> None:
+        self.latency_caption.setVisible(shown)
+        self.values["latency"].setVisible(shown)
+
+    def set_latency(self, p50_ms: float | None, p99_ms: float | None) -> None:
+        """The link's event → datagram latency, as the link measured it."""
+        if p50_ms is None or p99_ms is None:
+            _set_text(self.values["latency"], "—")
+        else:
+            _set_text(self.values["latency"], f"{p50_ms:.2f} / {p99_ms:.2f} ms")
+
     def set_compact(self, compact: bool) -> None:
-        """Horizon beside the numbers (compact) or above them (wide)."""
+        """Horizon beside the numbers (compact) or above them (wide); the latency shown here
+        only in compact (wide: the Link panel beside it shows it)."""
+        self._show_latency(compact)
         direction = (
             QBoxLayout.Direction.LeftToRight if compact else QBoxLayout.Direction.TopToBottom
         )

@@ -363,3 +363,20 @@ def test_at_1920x1080_the_tuning_device_box_shows_the_whole_name(demo_window, qt
         assert combo.width() >= widest + 24, (names, combo.width())  # text + the arrow
     finally:
         qapp.setStyleSheet("")
+
+
+def test_compact_layout_shows_the_latency_beside_the_vehicle(demo_window, qtbot):
+    w = demo_window()
+    w.resize(1366, 768)
+    qtbot.waitUntil(w.is_compact, timeout=5000)
+    assert w.select_tab("Vehicle")
+    qtbot.waitUntil(lambda: w.core.snapshot().control.engage_allowed, timeout=10000)
+    w.engage()  # engaged, the sticks' noise goes out: the link measures its latency
+    latency = w.vehicle.values["latency"]
+    qtbot.waitUntil(lambda: w.vehicle.text_of("latency").endswith(" ms"), timeout=10000)
+    assert latency.isVisible() and not w.link.isVisible()  # the Link tab is not the one shown
+    p50, p99 = (float(x) for x in w.vehicle.text_of("latency").removesuffix(" ms").split(" / "))
+    assert 0 < p50 <= p99
+    w.resize(1920, 1080)
+    qtbot.waitUntil(lambda: not w.is_compact(), timeout=5000)
+    assert not latency.isVisible() and w.link.isVisible()  # wide: the Link panel says it
