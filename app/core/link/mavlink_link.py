@@ -67,6 +67,13 @@ log = logging.getLogger(__name__)
 
 LINK_LOST_AFTER_S = 3.0
 HEARTBEAT_PERIOD_S = 1.0
+# (stream, Hz) asked of an ArduPilot vehicle: GLOBAL_POSITION_INT, ATTITUDE, VFR_HUD, SYS_STATUS.
+ARDUPILOT_STREAMS = (
+    (mavlink2.MAV_DATA_STREAM_POSITION, 10),
+    (mavlink2.MAV_DATA_STREAM_EXTRA1, 10),
+    (mavlink2.MAV_DATA_STREAM_EXTRA2, 10),
+    (mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS, 2),
+)
 DEFAULT_TARGET_SYSTEM = (
     1  # MANUAL_CONTROL target before any vehicle heartbeat (ArduPilot/PX4 default)
 )
@@ -419,6 +426,16 @@ class MavlinkLink:
                 if delay > 0 and not self._closed.is_set():
                     self._cond.wait(delay)
 
+    def _request_streams(self) -> None:
+        """ArduPilot sends telemetry on a link only when asked (its SRn_ rates start at 0 for a
+        new ground station): position, attitude, climb and status, as MAVProxy asks for them.
+        PX4 streams by itself. Asked again at every link up (a rebooted vehicle forgets)."""
+        for stream, rate_hz in ARDUPILOT_STREAMS:
+            msg = self._mav.request_data_stream_encode(
+                self._target[0], self._target[1], stream, rate_hz, 1
+            )
+            self._send_other(msg)
+
     def _send_heartbeat(self) -> None:
         msg = self._mav.heartbeat_encode(
             mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE
@@ -579,6 +596,8 @@ class MavlinkLink:
             self._vehicle = replace(self._vehicle, **heartbeat_changes(msg, now))
             state = self._vehicle
         if came_up:
+            if state.autopilot == "ardupilot":
+                self._request_streams()
             self._emit("link_up", state)
             if self.initial_mode and not self._initial_mode_asked:
                 self._initial_mode_asked = True
