@@ -143,3 +143,48 @@ def test_without_a_vehicle_the_timed_script_is_flown_deterministically():
     assert poses == [b.pose(k, 0) for k in range(0, 60 * RATE, 50)]
     assert a.phase == "scripted"
     assert max(p.throttle for p in poses) < 0.7
+
+
+def test_through_the_engine_the_demo_waits_for_the_arm_then_takes_off():
+    """The engine gives the demo pilot its link's VehicleState: engaged and disarmed, every
+    frame has the throttle at zero; armed, the pilot spools up and the built-in vehicle climbs."""
+    import threading
+    import time
+
+    from app.core.engine import CockpitCore, CoreConfig
+
+    def wait_until(condition, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            time.sleep(0.01)
+        return False
+
+    core = CockpitCore(CoreConfig(sources=["demo"], auto_engage=True))
+    started = time.monotonic()
+    core.start()
+    stop = threading.Event()
+    thread = threading.Thread(target=core.run_input, args=(stop,))
+    thread.start()
+    try:
+        assert wait_until(lambda: core.snapshot().safety_state.value == "ENGAGED", 10.0)
+        seen = []
+        # Engaged and disarmed past the script's take-off time (a timed script would have
+        # opened the throttle by then).
+        end = started + demo.LIFT_OFF_S + 2.0
+        while time.monotonic() < end:
+            frame = core.snapshot().frame
+            if frame is not None:
+                seen.append(frame.throttle)
+            time.sleep(0.01)
+        assert seen and max(seen) == 0.0 and not core.snapshot().vehicle.armed
+        core.arm()
+        assert wait_until(lambda: core.snapshot().vehicle.armed, 5.0)
+        assert wait_until(lambda: core.snapshot().frame.throttle > 0.1, 5.0)
+        assert wait_until(lambda: core.snapshot().vehicle.alt_m > 1.0, 15.0)
+        assert core.snapshot().vehicle.alt_m < 30.0
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        core.stop()
