@@ -44,7 +44,6 @@ ACTIVITY_HZ = 10.0  # how often the snapshot is compared for movement (not per e
 # (or its fuzz, when larger): sensor noise on a resting stick must not keep its row lit.
 MOVE_SHARE = 0.02
 FLASH_COLOUR = QColor(64, 196, 255, 90)
-PROFILE_MIN_PX = 90  # narrower than this the profile column gives way to the name
 CELL_PAD = 18  # a cell's margins and padding around its text (style sheet: 4 px a side)
 
 # Profile origin → (badge text, badge colour, what it means).
@@ -280,26 +279,25 @@ class DevicesPanel(QWidget):
     def _fit_columns(self) -> None:
         """Full names first: when the panel is too narrow for every column, the class and then
         the profile name give way (both stay in the row's tooltip; the badge still tells the
-        profile's origin), and only a panel too narrow for name + badge + state elides names."""
+        profile's origin), and only a panel too narrow for name + badge + state elides names.
+        A profile name is shown whole or not at all ("Motion… Stick" beside the device's full
+        name said nothing), and the columns always fill the table: the name takes the rest."""
         available = self.table.viewport().width()
         if available <= 0:
             return
         need = [self.needed_width(c) for c in range(len(self.COLUMNS))]
         fixed = need[self.NAME] + need[self.BADGE] + need[self.STATE]
-        profile_min = min(need[self.PROFILE], PROFILE_MIN_PX)
         widths = list(need)
         if fixed + need[self.KIND] + need[self.PROFILE] <= available:
             shown = set(range(len(self.COLUMNS)))
-        elif fixed + profile_min <= available:
+        elif fixed + need[self.PROFILE] <= available:
             shown = {self.NAME, self.PROFILE, self.BADGE, self.STATE}
         else:
             shown = {self.NAME, self.BADGE, self.STATE}
         for c in set(range(len(self.COLUMNS))) - shown:
             widths[c] = 0
         spare = available - sum(widths)
-        if self.PROFILE in shown:
-            widths[self.PROFILE] += spare  # takes what is left (elided when that is less)
-        elif spare >= 0:
+        if spare >= 0:
             widths[self.NAME] += spare
         else:
             widths[self.NAME] = max(40, need[self.NAME] + spare)  # really too narrow

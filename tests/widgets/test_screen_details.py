@@ -380,3 +380,39 @@ def test_compact_layout_shows_the_latency_beside_the_vehicle(demo_window, qtbot)
     w.resize(1920, 1080)
     qtbot.waitUntil(lambda: not w.is_compact(), timeout=5000)
     assert not latency.isVisible() and w.link.isVisible()  # wide: the Link panel says it
+
+
+def test_devices_profile_names_are_whole_or_hidden_and_the_columns_fill_the_table(qtbot):
+    from app.core.input.demo import DEMO_PEDALS, DEMO_STICK, DEMO_THROTTLE
+    from app.widgets.devices_panel import DeviceRow, DevicesPanel
+
+    panel = DevicesPanel()
+    qtbot.addWidget(panel)
+    panel.resize(900, 260)
+    panel.show()
+    # Shipped profiles named like their devices, as the demo's are.
+    devices = ((DEMO_STICK, "stick"), (DEMO_THROTTLE, "throttle"), (DEMO_PEDALS, "pedals"))
+    panel.set_rows(
+        [
+            DeviceRow(i.path, i.identity.name, kind, i.identity.name, "connected", origin="shipped")
+            for i, kind in devices
+        ]
+    )
+    table = panel.table
+    metrics = table.fontMetrics()
+    shown_whole = hidden = 0
+    for width in range(320, 900, 20):
+        panel.resize(width, 260)
+        QApplication.processEvents()
+        available = table.viewport().width()
+        columns = [c for c in range(table.columnCount()) if not table.isColumnHidden(c)]
+        assert sum(table.columnWidth(c) for c in columns) == available, width  # fills it
+        if table.isColumnHidden(DevicesPanel.PROFILE):
+            hidden += 1
+            continue
+        shown_whole += 1
+        for r in range(table.rowCount()):
+            text = table.item(r, DevicesPanel.PROFILE).text()
+            need = metrics.horizontalAdvance(text)
+            assert need < table.columnWidth(DevicesPanel.PROFILE), (width, text)  # not cut
+    assert shown_whole and hidden  # the sweep saw both
