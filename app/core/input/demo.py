@@ -5,8 +5,9 @@ slightly off-centre rest, for the neutral check and arming), take-off, a 2 m/s c
 level flight, banked turns with coordinated rudder, a 1 m/s descent, a 0.5 m/s flare, touchdown
 with the throttle closed, toe brakes. Given the vehicle's telemetry (a callable the engine
 injects: the input layer never imports the link) the throttle stays at zero until the vehicle
-reports itself armed and the circuit is flown on its reported climb and altitude, so PX4,
-ArduCopter and the built-in vehicle fly the same circuit whatever their hover throttle. Raw
+reports itself armed and the circuit is flown on its reported climb and altitude, so a
+vehicle's own hover throttle does not matter (the same circuit for PX4, ArduCopter and the
+built-in vehicle). Raw
 values carry realistic noise (a few counts), the kernel's fuzz filter, and an occasional
 one-sample spike, so the demo exercises calibration, dead zone, spike rejection and filtering.
 Without telemetry the values depend only on the seed and the report index, never on wall time.
