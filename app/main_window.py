@@ -151,10 +151,12 @@ class MainWindow(QMainWindow):
         self.settings = settings
         self.options = options or StartOptions(sources=tuple(settings.sources))
         self._settings_file = settings_file
+        self.keep_settings = True  # False: nothing is written (a --screenshot run)
         self._present_roles: frozenset[str] = frozenset()
         self._devices_key: tuple = ()
         self._last_log_error = ""
         self._engage_note = ""
+        self._engage_note_from_engage = False  # the note is the neutral check's refusal
         self._engage_note_until = 0.0
         self._last_state = ""
         self._estop_pending_note = False
@@ -314,7 +316,7 @@ class MainWindow(QMainWindow):
             self, "Disengage", DISENGAGE_SHORTCUT, lambda: self._command("disengage")
         )
         self.disarm_action = window_shortcut(
-            self, "Disarm", DISARM_SHORTCUT, lambda: self._command("disarm")
+            self, "Disarm", DISARM_SHORTCUT, self.banner.disarm_button.click
         )
         self.land_action = window_shortcut(
             self, "Land (autopilot)", LAND_SHORTCUT, lambda: self._command("land")
@@ -453,6 +455,8 @@ class MainWindow(QMainWindow):
             self.motion_stack.setCurrentIndex(index)
 
     def save_settings(self) -> None:
+        if not self.keep_settings:
+            return
         try:
             save_settings(self.settings, self._settings_file)
         except OSError as exc:
@@ -482,6 +486,7 @@ class MainWindow(QMainWindow):
         reason = getattr(result, "reason", "")
         # The neutral check's refusal stays on the banner until the state changes.
         self._engage_note = reason if status in ("refused", "pending") else ""
+        self._engage_note_from_engage = True
         self._engage_note_until = time.monotonic() + ENGAGE_NOTE_S
         if status == "refused":
             self.statusBar().showMessage(f"engage refused: {reason}", STATUS_MESSAGE_MS)
@@ -602,6 +607,7 @@ class MainWindow(QMainWindow):
         if not hold.ok:
             self.statusBar().showMessage(f"calibration refused: {hold.reason}", STATUS_MESSAGE_MS)
             self._engage_note = f"calibration refused: {hold.reason}"
+            self._engage_note_from_engage = False
             self._engage_note_until = time.monotonic() + ENGAGE_NOTE_S
             return
         wizard = CalibrationWizard(core, device_id, parent=self)
@@ -674,12 +680,15 @@ class MainWindow(QMainWindow):
         if self._engage_note and time.monotonic() > self._engage_note_until:
             self._engage_note = ""
         control = getattr(snap, "control", None)
+        if self._engage_note_from_engage and control is not None and control.engage_allowed:
+            self._engage_note = ""  # the refusal's cause is gone (the throttle is at zero now)
         reason = self._engage_note or snap.safety_reason
         if control is not None and not self._engage_note:
+            # Engaged, how it came about ("neutral check passed") is history: the status bar
+            # said it once; the banner keeps what is true now.
+            past = "" if state == "ENGAGED" else snap.safety_reason
             reason = " — ".join(
-                part
-                for part in (snap.safety_reason, control.estop_detail, control.next_step)
-                if part
+                part for part in (past, control.estop_detail, control.next_step) if part
             )
         self._show_state(state, reason, snap.vehicle)
         self.alarm_wiring.refresh(snap)
@@ -700,6 +709,7 @@ class MainWindow(QMainWindow):
                 bad_datagrams=stats.bad_datagrams,
                 url=snap.link_url,
             )
+            self.vehicle.set_latency(stats.latency_p50_ms, stats.latency_p99_ms)
         status = snap.log
         if status is not None:
             self.log_panel.set_log_status(

@@ -32,7 +32,7 @@ from PySide6.QtWidgets import (
 from app.core.text import LineBudget, more_messages, printable
 from app.core.types import StatusText, VehicleState
 from app.widgets.attitude_indicator import AttitudeIndicator
-from app.widgets.value_label import MessageLabel, ValueLabel
+from app.widgets.value_label import MessageLabel, ValueLabel, signed
 
 STATUSTEXT_LINES = 6
 _SEVERITY = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG")
@@ -112,8 +112,21 @@ class VehiclePanel(QWidget):
             value = ValueLabel("—")  # changes at 60 Hz without a layout pass
             value.setObjectName("bigValue")
             self.values[name] = value
+            # The value right under its caption (not across the column: compact layouts left
+            # them far apart), and the rows packed at the top.
             grid.addWidget(caption, (i // 2) * 2, i % 2)
-            grid.addWidget(value, (i // 2) * 2 + 1, i % 2, alignment=Qt.AlignmentFlag.AlignRight)
+            grid.addWidget(value, (i // 2) * 2 + 1, i % 2, alignment=Qt.AlignmentFlag.AlignLeft)
+        # Compact layouts keep the Link panel behind a tab: the latency is shown here then.
+        row = len(self.FIELDS)
+        self.latency_caption = QLabel("LATENCY P50 / P99")
+        self.latency_caption.setObjectName("caption")
+        latency = ValueLabel("—")
+        latency.setObjectName("bigValue")
+        self.values["latency"] = latency
+        grid.addWidget(self.latency_caption, row, 0, 1, 2)
+        grid.addWidget(latency, row + 1, 0, 1, 2, alignment=Qt.AlignmentFlag.AlignLeft)
+        grid.setRowStretch(row + 2, 1)
+        self._show_latency(False)
         self.statustext = QListWidget()
         self.statustext.setObjectName("statustext")
         self.statustext.setFocusPolicy(Qt.FocusPolicy.NoFocus)
@@ -140,8 +153,21 @@ class VehiclePanel(QWidget):
         layout.addWidget(self.stale_label)
         layout.addWidget(self.statustext, 1)
 
+    def _show_latency(self, shown: bool) -> None:
+        self.latency_caption.setVisible(shown)
+        self.values["latency"].setVisible(shown)
+
+    def set_latency(self, p50_ms: float | None, p99_ms: float | None) -> None:
+        """The link's event → datagram latency, as the link measured it."""
+        if p50_ms is None or p99_ms is None:
+            _set_text(self.values["latency"], "—")
+        else:
+            _set_text(self.values["latency"], f"{p50_ms:.2f} / {p99_ms:.2f} ms")
+
     def set_compact(self, compact: bool) -> None:
-        """Horizon beside the numbers (compact) or above them (wide)."""
+        """Horizon beside the numbers (compact) or above them (wide); the latency shown here
+        only in compact (wide: the Link panel beside it shows it)."""
+        self._show_latency(compact)
         direction = (
             QBoxLayout.Direction.LeftToRight if compact else QBoxLayout.Direction.TopToBottom
         )
@@ -210,7 +236,7 @@ class VehiclePanel(QWidget):
         _set_text(self.values["altitude"], f"{v.alt_m:.1f} m")
         speed = v.groundspeed if v.groundspeed else math.hypot(v.vx, v.vy)
         _set_text(self.values["speed"], f"{speed:.1f} m/s")
-        _set_text(self.values["climb"], f"{v.climb + 0.0:+.1f} m/s")
+        _set_text(self.values["climb"], f"{signed(v.climb, 1)} m/s")
         _set_text(self.values["mode"], printable(v.mode, 40) if v.mode else "—")
         self._set_flag("armed", "ARMED" if v.armed else "disarmed", "warn" if v.armed else "")
         if v.link_up:
