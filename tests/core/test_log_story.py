@@ -135,7 +135,9 @@ def test_link_loss_in_flight_and_the_vehicle_story_are_logged_and_counted(tmp_pa
     assert story.link_losses == 1 and story.link_losses_armed == 1
     assert story.links_regained == 1
     assert story.vehicle_changes == 1
-    assert story.arm_requests == 2 and story.arm_refusals == 1 and story.arms == 1
+    assert story.arm_requests == 2 and story.arm_refusals == 1
+    # One "armed" emitted here, one by the core itself: the double's heartbeat says armed.
+    assert story.arms == kinds.count("armed") >= 2
     assert story.vehicle_disarms == 1 and story.estops_confirmed == 1
     assert result.failsafes == 1 and result.estops == 1  # from their events (no transition)
     text = format_text(result)
