@@ -15,6 +15,7 @@ from app.core.input.demo import (
     DEMO_THROTTLE,
     DemoClock,
     DemoDeviceSource,
+    DemoPilot,
     Pose,
     pedals_raw,
     stick_raw,
@@ -27,8 +28,11 @@ REST = Pose()
 
 def parked_sources(rate_hz: float = 125.0) -> list[DemoDeviceSource]:
     timebase = DemoClock(rate_hz, time.monotonic_ns)
+    pilot = DemoPilot(rate_hz)  # its poses are ignored: every report is the rest pose
     return [
-        DemoDeviceSource(info, lambda _pose, raw=raw: raw(REST), timebase, random.Random(name))
+        DemoDeviceSource(
+            info, lambda _pose, raw=raw: raw(REST), timebase, random.Random(name), pilot
+        )
         for name, info, raw in (
             ("stick", DEMO_STICK, stick_raw),
             ("throttle", DEMO_THROTTLE, throttle_raw),
