@@ -30,6 +30,13 @@ ROLES: tuple[str, ...] = (
 )
 ROLE_UNUSED = "unused"
 CENTRED_ROLES = frozenset({"roll", "pitch", "yaw"})
+# Roles beyond the four sticks (issue 22): they read -1..1 like a centred axis but never enter the
+# neutral check nor the log's role columns (ROLES keeps its order). They travel in
+# ControlFrame.aux, keyed by role, only while something gives them.
+AUX_ROLES: tuple[str, ...] = ("aux1", "aux2", "aux3", "aux4", "aux5", "aux6")
+GIMBAL_ROLES: tuple[str, ...] = ("gimbal_pitch", "gimbal_yaw")
+EXTRA_ROLES: tuple[str, ...] = AUX_ROLES + GIMBAL_ROLES
+AXIS_ROLES: tuple[str, ...] = ROLES + EXTRA_ROLES
 ONE_SIDED_ROLES = frozenset({"throttle", "toe_brake_left", "toe_brake_right"})
 
 # Actions a button can be mapped to in a profile.
@@ -46,7 +53,14 @@ ACTIONS: tuple[str, ...] = (
     "park",
     "land",  # the autopilot's own land mode (PX4 AUTO.LAND, ArduPilot LAND)
     "hold",  # the autopilot's own hold mode (PX4 AUTO.LOITER, ArduPilot BRAKE / LOITER)
+    "rtl",  # return to launch (PX4 AUTO.RTL, ArduPilot RTL)
+    "gimbal_center",  # gimbal back to level, straight ahead
+    "camera_trigger",  # one picture (MAV_CMD_IMAGE_START_CAPTURE / DO_DIGICAM_CONTROL)
+    "servo",  # needs channel and pwm: MAV_CMD_DO_SET_SERVO
+    "aux_toggle",  # needs aux and values: steps an aux role through 2-3 values (the pipeline's)
 )
+# Actions the profile may fire on hold / repeat; the rest fire on press or release only.
+REPEATABLE_ACTIONS = frozenset({"aux_toggle", "servo", "camera_trigger", "gimbal_center"})
 
 
 class DeviceKind(StrEnum):
@@ -175,6 +189,9 @@ class ControlFrame:
     raw: dict[str, int] = field(default_factory=dict)
     normalised: dict[str, float] = field(default_factory=dict)
     actions: tuple[str, ...] = ()
+    # Extra roles (EXTRA_ROLES) that have a source now: role -> value in [-1, 1]. Absent = no
+    # source (MANUAL_CONTROL leaves that extension field off, RC override releases the channel).
+    aux: dict[str, float] = field(default_factory=dict)
     # False for frames the idle tick makes (a filter settling on a held stick, a spike hold
     # released): no input event behind them, so they carry no event→datagram latency.
     from_input: bool = True

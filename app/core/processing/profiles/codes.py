@@ -81,6 +81,41 @@ BUTTON_CODES: dict[str, int] = {name: code for code, name in BUTTON_NAMES.items(
 BUTTON_CODES.update({"BTN_JOYSTICK": 0x120, "BTN_GAMEPAD": 0x130, "BTN_A": 0x130, "BTN_B": 0x131})
 BUTTON_CODES.update({"BTN_X": 0x133, "BTN_Y": 0x134})
 
+# Hat directions as buttons (issue 22): not kernel codes, but codes of our own above the kernel's
+# KEY_MAX (0x2ff), so they live in the same tables as real buttons. HATn_UP is ABS_HATnY at its
+# negative end (the kernel's "up"), HATn_LEFT ABS_HATnX at its negative end.
+HAT_DIRECTIONS = (
+    "UP",
+    "DOWN",
+    "LEFT",
+    "RIGHT",
+    "UP_LEFT",
+    "UP_RIGHT",
+    "DOWN_LEFT",
+    "DOWN_RIGHT",
+)
+HAT_BUTTON_BASE = 0x1000
+HAT_BUTTON_NAMES: dict[int, str] = {
+    HAT_BUTTON_BASE + hat * 8 + i: f"HAT{hat}_{d}"
+    for hat in range(4)
+    for i, d in enumerate(HAT_DIRECTIONS)
+}
+HAT_BUTTON_CODES: dict[str, int] = {name: code for code, name in HAT_BUTTON_NAMES.items()}
+
+
+def hat_button(hat: int, direction: str) -> int:
+    """The code of hat `hat`'s direction ('UP', 'DOWN_LEFT', ...)."""
+    return HAT_BUTTON_BASE + hat * 8 + HAT_DIRECTIONS.index(direction)
+
+
+def is_hat_button(code: int) -> bool:
+    return HAT_BUTTON_BASE <= code < HAT_BUTTON_BASE + 32
+
+
+def is_diagonal(code: int) -> bool:
+    return is_hat_button(code) and (code - HAT_BUTTON_BASE) % 8 >= 4
+
+
 _HEX_CODE = re.compile(r"^0x[0-9a-fA-F]{1,4}$")
 
 
@@ -100,12 +135,16 @@ def axis_code(name: str) -> int | None:
 
 
 def button_name(code: int) -> str:
-    return BUTTON_NAMES.get(code, f"0x{code:03x}")
+    """'BTN_TRIGGER', 'HAT0_UP' for a hat direction, '0x12c' for codes without a name."""
+    return BUTTON_NAMES.get(code) or HAT_BUTTON_NAMES.get(code) or f"0x{code:03x}"
 
 
 def button_code(name: str) -> int | None:
+    """A kernel button name, a hat direction ('HAT1_DOWN_LEFT') or a hex key code."""
     if name in BUTTON_CODES:
         return BUTTON_CODES[name]
+    if name in HAT_BUTTON_CODES:
+        return HAT_BUTTON_CODES[name]
     if _HEX_CODE.match(name):
         code = int(name, 16)
         return code if 0x100 <= code <= 0x2FF else None

@@ -13,7 +13,7 @@ import fnmatch
 import json
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -22,10 +22,13 @@ from app.core import untrusted
 from app.core.processing.profiles.codes import axis_code, axis_name, button_code, button_name
 from app.core.types import (
     ACTIONS,
+    AUX_ROLES,
+    AXIS_ROLES,
     CENTRED_ROLES,
+    EXTRA_ROLES,
     ONE_SIDED_ROLES,
+    REPEATABLE_ACTIONS,
     ROLE_UNUSED,
-    ROLES,
     DeviceIdentity,
     DeviceInfo,
     DeviceKind,
@@ -99,15 +102,82 @@ class AxisConfig:
         return self.role in ONE_SIDED_ROLES
 
 
+BUTTON_TRIGGERS = ("press", "release", "hold", "repeat")
+DEFAULT_HOLD_S = 0.5
+DEFAULT_REPEAT_S = 0.25
+MAX_LAYERS = 2  # a second and a third mapping besides the base one
+DETENT_BASE = 0x2000  # codes of axis thresholds acting as buttons (per profile, in file order)
+MASK_BITS = 32  # MANUAL_CONTROL buttons + buttons2
+RC_AUX_CHANNELS = (5, 18)  # the channels a profile's rc_channels may use
+
+
 @dataclass(frozen=True, slots=True)
 class ButtonConfig:
+    """What a button (or hat direction, or detent) does: `action` with its arguments, fired
+    `on` press (default), release, hold (once, after `hold_s` held) or repeat (on press, then
+    every `repeat_s` after `hold_s` held)."""
+
     action: str
     mode: str | None = None  # flight mode name, for action "mode"
+    on: str = "press"
+    hold_s: float = 0.0
+    repeat_s: float = 0.0
+    channel: int | None = None  # servo output, for action "servo"
+    pwm: int | None = None  # µs, for action "servo"
+    aux: str | None = None  # the aux role "aux_toggle" steps
+    values: tuple[float, ...] = ()  # its 2-3 values, in -1..1
 
     @property
     def action_name(self) -> str:
-        """What goes into ControlFrame.actions: 'estop', or 'mode:LOITER' for a mode switch."""
-        return f"mode:{self.mode}" if self.action == "mode" else self.action
+        """What goes into ControlFrame.actions: 'estop', 'mode:LOITER' for a mode switch,
+        'servo:9:1900' for a servo command."""
+        if self.action == "mode":
+            return f"mode:{self.mode}"
+        if self.action == "servo":
+            return f"servo:{self.channel}:{self.pwm}"
+        return self.action
+
+
+@dataclass(frozen=True, slots=True)
+class Detent:
+    """An axis past a threshold acting as a button named `name` (a throttle detent): down while
+    the axis's processed value is above `above` (or below `below`)."""
+
+    name: str
+    code: int  # DETENT_BASE + its place in the file
+    axis: int
+    above: float | None = None
+    below: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Layer:
+    """A second / third mapping of the buttons and hats, active while `button` is held (or
+    toggled by it with `latch`). Buttons it does not list keep their base action."""
+
+    name: str
+    button: int
+    latch: bool = False
+    buttons: dict[int, ButtonConfig] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class ButtonAxis:
+    """Two buttons driving a role: `step` None = +1 while `up` is held, -1 while `down` is,
+    else rest; a step = each press moves the value by it and it stays."""
+
+    role: str
+    up: int
+    down: int
+    step: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class ButtonOrder:
+    """Bits of the MANUAL_CONTROL mask this device fills: `buttons[i]` is bit first_bit + i."""
+
+    first_bit: int = 0
+    buttons: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +210,18 @@ class Profile:
     kind: str | None = None  # stick / throttle / pedals / gamepad / other; None = from the device
     yaw_source: str = "auto"  # auto / rudder / toe_brakes
     source: Path | None = field(default=None, compare=False)  # file it came from, if any
+    detents: tuple[Detent, ...] = ()
+    layers: tuple[Layer, ...] = ()
+    button_axes: tuple[ButtonAxis, ...] = ()
+    button_order: ButtonOrder | None = None  # None: ascending code order from bit 0, roll owner
+    rc_channels: dict[str, int] = field(default_factory=dict)  # extra role -> RC channel 5..18
+
+    def control_name(self, code: int) -> str:
+        """A button, hat direction or detent code as the profile names it."""
+        for detent in self.detents:
+            if detent.code == code:
+                return detent.name
+        return button_name(code)
 
     def axis(self, code: int) -> AxisConfig | None:
         return self.axes.get(code)
@@ -357,7 +439,7 @@ def _parse_curve(data: Any, role: str, where: str, problems: _Problems) -> Curve
         if points[i][1] < points[i - 1][1]:
             problems.add(f"{pfield}[{i}]", "y must not decrease (the curve must be monotonic)")
             return CurveConfig()
-    low = -1.0 if role in CENTRED_ROLES or role == ROLE_UNUSED else 0.0
+    low = -1.0 if role in CENTRED_ROLES or role in EXTRA_ROLES or role == ROLE_UNUSED else 0.0
     first, last = points[0], points[-1]
     mirrored = low < 0.0 and first == (0.0, 0.0)
     if last != (1.0, 1.0):
@@ -392,9 +474,10 @@ def _parse_axis(data: Any, where: str, problems: _Problems) -> AxisConfig | None
         return None
     _check_keys(data, _AXIS_KEYS, where, problems)
     role = data.get("role")
-    if role not in (*ROLES, ROLE_UNUSED):
+    if role not in (*AXIS_ROLES, ROLE_UNUSED):
         problems.add(
-            f"{where}.role", f"{_show(role)} is not one of {', '.join((*ROLES, ROLE_UNUSED))}"
+            f"{where}.role",
+            f"{_show(role)} is not one of {', '.join((*AXIS_ROLES, ROLE_UNUSED))}",
         )
         return None
     default_dz = (
@@ -421,27 +504,184 @@ def _parse_axis(data: Any, where: str, problems: _Problems) -> AxisConfig | None
     )
 
 
+_BUTTON_KEYS = ("action", "mode", "on", "hold_s", "repeat_s", "channel", "pwm", "aux", "values")
+
+
 def _parse_button(data: Any, where: str, problems: _Problems) -> ButtonConfig | None:
     if not isinstance(data, dict):
         problems.add(where, 'must be an object like {"action": "estop"}')
         return None
-    _check_keys(data, ("action", "mode"), where, problems)
+    _check_keys(data, _BUTTON_KEYS, where, problems)
     action = data.get("action")
     if action not in ACTIONS:
         problems.add(f"{where}.action", f"{_show(action)} is not one of {', '.join(ACTIONS)}")
         return None
+    ok = True
     mode = data.get("mode")
     if action == "mode":
         if not (isinstance(mode, str) and mode.strip()):
             problems.add(f"{where}.mode", 'action "mode" needs the flight mode name, e.g. "LOITER"')
             return None
-        return ButtonConfig(action="mode", mode=mode.strip())
-    if mode is not None:
+        mode = mode.strip()
+    elif mode is not None:
         problems.add(f"{where}.mode", f'only used with action "mode", not "{action}"')
-    return ButtonConfig(action=action)
+        mode = None
+    on = data.get("on", "press")
+    if on not in BUTTON_TRIGGERS:
+        problems.add(f"{where}.on", f"{_show(on)} is not one of {', '.join(BUTTON_TRIGGERS)}")
+        return None
+    if action == "estop" and on != "press":
+        problems.add(f"{where}.on", 'an e-stop fires on "press", at once, never later')
+        return None
+    if on == "repeat" and action not in REPEATABLE_ACTIONS:
+        problems.add(
+            f"{where}.on",
+            f'"repeat" is for {", ".join(sorted(REPEATABLE_ACTIONS))}, not "{action}"',
+        )
+        return None
+    timed = on in ("hold", "repeat")
+    for key in ("hold_s", "repeat_s"):
+        if key in data and not (timed and (key == "hold_s" or on == "repeat")):
+            problems.add(f"{where}.{key}", f'not used with "on": "{on}"')
+            ok = False
+    hold_s = _number(data, "hold_s", where, problems, DEFAULT_HOLD_S, 0.0, 60.0, lo_open=True)
+    repeat_s = _number(data, "repeat_s", where, problems, DEFAULT_REPEAT_S, 0.02, 60.0)
+    channel = pwm = None
+    if action == "servo":
+        channel = data.get("channel")
+        pwm = data.get("pwm")
+        if not (isinstance(channel, int) and not isinstance(channel, bool) and 1 <= channel <= 16):
+            problems.add(f"{where}.channel", f"{_show(channel)} is not a servo output 1..16")
+            ok = False
+        if not (isinstance(pwm, int) and not isinstance(pwm, bool) and 800 <= pwm <= 2200):
+            problems.add(f"{where}.pwm", f"{_show(pwm)} is not a pulse width 800..2200 µs")
+            ok = False
+    else:
+        for key in ("channel", "pwm"):
+            if key in data:
+                problems.add(f"{where}.{key}", f'only used with action "servo", not "{action}"')
+                ok = False
+    aux = None
+    values: tuple[float, ...] = ()
+    if action == "aux_toggle":
+        aux = data.get("aux")
+        raw_values = data.get("values", [-1, 1])
+        if aux not in AUX_ROLES:
+            problems.add(f"{where}.aux", f"{_show(aux)} is not one of {', '.join(AUX_ROLES)}")
+            ok = False
+        if not (
+            isinstance(raw_values, list)
+            and 2 <= len(raw_values) <= 3
+            and all(_is_number(v) and -1.0 <= v <= 1.0 for v in raw_values)
+        ):
+            problems.add(f"{where}.values", f"{_show(raw_values)} is not 2 or 3 numbers in -1..1")
+            ok = False
+        else:
+            values = tuple(float(v) for v in raw_values)
+    else:
+        for key in ("aux", "values"):
+            if key in data:
+                problems.add(
+                    f"{where}.{key}", f'only used with action "aux_toggle", not "{action}"'
+                )
+                ok = False
+    if not ok or hold_s is None or repeat_s is None:
+        return None
+    return ButtonConfig(
+        action=action,
+        mode=mode,
+        on=on,
+        hold_s=hold_s if timed else 0.0,
+        repeat_s=repeat_s if on == "repeat" else 0.0,
+        channel=channel,
+        pwm=pwm,
+        aux=aux,
+        values=values,
+    )
 
 
-_TOP_KEYS = ("format", "version", "name", "notes", "kind", "match", "yaw_source", "axes", "buttons")
+_NAME_RE = re.compile(r"^[A-Z][A-Z0-9_]{0,31}$")
+
+
+def _parse_detents(data: Any, problems: _Problems) -> tuple[Detent, ...]:
+    if data is None:
+        return ()
+    if not isinstance(data, dict):
+        problems.add(
+            "detents", 'must be an object like {"THR_IDLE": {"axis": "ABS_THROTTLE", ...}}'
+        )
+        return ()
+    out: list[Detent] = []
+    for name, spec in data.items():
+        where = f"detents.{name}"
+        if not _NAME_RE.match(name) or button_code(name) is not None or name.startswith("BTN_"):
+            problems.add(where, "a detent name is A-Z, 0-9, _ (up to 32) and not a button's name")
+            continue
+        if not isinstance(spec, dict):
+            problems.add(where, 'must be an object like {"axis": "ABS_THROTTLE", "above": 0.95}')
+            continue
+        _check_keys(spec, ("axis", "above", "below"), where, problems)
+        axis = axis_code(spec.get("axis", "")) if isinstance(spec.get("axis"), str) else None
+        if axis is None:
+            problems.add(f"{where}.axis", f"{_show(spec.get('axis'))} is not an axis name")
+            continue
+        if ("above" in spec) == ("below" in spec):
+            problems.add(where, "needs exactly one of above or below")
+            continue
+        key = "above" if "above" in spec else "below"
+        value = _number(spec, key, where, problems, None, -1.0, 1.0)
+        if value is None:
+            continue
+        code = DETENT_BASE + len(out)
+        out.append(Detent(name, code, axis, **{key: value}))
+    return tuple(out)
+
+
+def _control_code(key: Any, detents: Mapping[str, int]) -> int | None:
+    if not isinstance(key, str):
+        return None
+    return detents.get(key, button_code(key))
+
+
+_CONTROL_HINT = "is not a button, hat direction (HAT0_UP ... HAT3_DOWN_RIGHT) or detent name"
+
+
+def _parse_button_map(
+    data: Any, where: str, detents: Mapping[str, int], problems: _Problems
+) -> dict[int, ButtonConfig]:
+    buttons: dict[int, ButtonConfig] = {}
+    if data is None:
+        return buttons
+    if not isinstance(data, dict):
+        problems.add(where, 'must be an object keyed by button name, e.g. {"BTN_BASE2": {...}}')
+        return buttons
+    for key, value in data.items():
+        code = _control_code(key, detents)
+        if code is None:
+            problems.add(f"{where}.{key}", _CONTROL_HINT)
+            continue
+        button = _parse_button(value, f"{where}.{key}", problems)
+        if button is not None:
+            buttons[code] = button
+    return buttons
+
+
+_TOP_KEYS = (
+    "format",
+    "version",
+    "name",
+    "notes",
+    "kind",
+    "match",
+    "yaw_source",
+    "axes",
+    "buttons",
+    "detents",
+    "layers",
+    "button_axes",
+    "button_order",
+    "rc_channels",
+)
 
 
 def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
@@ -509,21 +749,21 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
     if yaw_source == "rudder" and "yaw" not in seen_roles:
         problems.add("yaw_source", '"rudder" needs an axis with role yaw')
 
-    buttons: dict[int, ButtonConfig] = {}
-    raw_buttons = data.get("buttons", {})
-    if not isinstance(raw_buttons, dict):
-        problems.add("buttons", 'must be an object keyed by button name, e.g. {"BTN_BASE2": {...}}')
-        raw_buttons = {}
-    for key, value in raw_buttons.items():
-        code = button_code(key)
-        if code is None:
+    detents = _parse_detents(data.get("detents"), problems)
+    detent_codes = {d.name: d.code for d in detents}
+    buttons = _parse_button_map(data.get("buttons"), "buttons", detent_codes, problems)
+    for code, button in buttons.items():
+        if button.aux is not None and button.aux in seen_roles:
             problems.add(
-                f"buttons.{key}", "is not a button name (BTN_TRIGGER, BTN_BASE2, ... or 0x12c)"
+                f"buttons.{_name_of(code, detent_codes)}.aux",
+                f'"{button.aux}" is already given to {seen_roles[button.aux]}',
             )
-            continue
-        button = _parse_button(value, f"buttons.{key}", problems)
-        if button is not None:
-            buttons[code] = button
+    button_axes = _parse_button_axes(
+        data.get("button_axes"), detent_codes, seen_roles, buttons, problems
+    )
+    layers = _parse_layers(data.get("layers"), detent_codes, buttons, button_axes, problems)
+    button_order = _parse_button_order(data.get("button_order"), detent_codes, problems)
+    rc_channels = _parse_rc_channels(data.get("rc_channels"), problems)
 
     if problems.items:
         raise ProfileError(problems.items)
@@ -536,7 +776,195 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
         kind=kind,
         yaw_source=yaw_source,
         source=Path(source) if isinstance(source, Path) else None,
+        detents=detents,
+        layers=layers,
+        button_axes=button_axes,
+        button_order=button_order,
+        rc_channels=rc_channels,
     )
+
+
+def _name_of(code: int, detents: Mapping[str, int]) -> str:
+    """A control code as the profile names it (`detents`: detent name -> code)."""
+    for name, d_code in detents.items():
+        if d_code == code:
+            return name
+    return button_name(code)
+
+
+def _parse_button_axes(
+    data: Any,
+    detents: Mapping[str, int],
+    seen_roles: dict[str, str],
+    buttons: Mapping[int, ButtonConfig],
+    problems: _Problems,
+) -> tuple[ButtonAxis, ...]:
+    if data is None:
+        return ()
+    if not isinstance(data, dict):
+        problems.add("button_axes", 'must be an object like {"throttle": {"up": ..., "down": ...}}')
+        return ()
+    out: list[ButtonAxis] = []
+    toggled = {b.aux for b in buttons.values() if b.aux is not None}
+    for role, spec in data.items():
+        where = f"button_axes.{role}"
+        if role not in AXIS_ROLES:
+            problems.add(where, f"{_show(role)} is not one of {', '.join(AXIS_ROLES)}")
+            continue
+        if role in seen_roles or role in toggled:
+            owner = seen_roles.get(role, "an aux_toggle button")
+            problems.add(where, f'"{role}" is already given to {owner}')
+            continue
+        if not isinstance(spec, dict):
+            problems.add(where, 'must be an object like {"up": "HAT0_UP", "down": "HAT0_DOWN"}')
+            continue
+        _check_keys(spec, ("up", "down", "step"), where, problems)
+        codes = []
+        for key in ("up", "down"):
+            code = _control_code(spec.get(key), detents)
+            if code is None:
+                problems.add(f"{where}.{key}", f"{_show(spec.get(key))} {_CONTROL_HINT}")
+            elif code in buttons:
+                problems.add(f"{where}.{key}", f"{spec[key]} already has an action in buttons")
+                code = None
+            codes.append(code)
+        step = _number(spec, "step", where, problems, None, 0.0, 1.0, lo_open=True)
+        if None in codes:
+            continue
+        if codes[0] == codes[1]:
+            problems.add(where, "up and down must be two different buttons")
+            continue
+        seen_roles[role] = f"button_axes.{role}"
+        out.append(ButtonAxis(role, codes[0], codes[1], step))  # type: ignore[arg-type]
+    return tuple(out)
+
+
+def _parse_layers(
+    data: Any,
+    detents: Mapping[str, int],
+    base: Mapping[int, ButtonConfig],
+    button_axes: tuple[ButtonAxis, ...],
+    problems: _Problems,
+) -> tuple[Layer, ...]:
+    if data is None:
+        return ()
+    if not isinstance(data, list) or len(data) > MAX_LAYERS:
+        problems.add("layers", f"must be a list of at most {MAX_LAYERS} layers (a 2nd and 3rd map)")
+        return ()
+    estop_codes = {code for code, b in base.items() if b.action == "estop"}
+    axis_buttons = {c for a in button_axes for c in (a.up, a.down)}
+    out: list[Layer] = []
+    layer_buttons: set[int] = set()
+    for i, spec in enumerate(data):
+        where = f"layers[{i}]"
+        if not isinstance(spec, dict):
+            problems.add(where, 'must be an object like {"button": "BTN_PINKIE", "buttons": {...}}')
+            continue
+        _check_keys(spec, ("name", "button", "latch", "buttons"), where, problems)
+        name = spec.get("name", f"layer {i + 2}")
+        if not (isinstance(name, str) and name.strip()):
+            problems.add(f"{where}.name", "must be a non-empty text")
+            name = f"layer {i + 2}"
+        latch = spec.get("latch", False)
+        if not isinstance(latch, bool):
+            problems.add(f"{where}.latch", f"{_show(latch)} is not true or false")
+            latch = False
+        code = _control_code(spec.get("button"), detents)
+        if code is None:
+            problems.add(f"{where}.button", f"{_show(spec.get('button'))} {_CONTROL_HINT}")
+            continue
+        button_text = spec["button"]
+        if code in base or code in axis_buttons or code in layer_buttons:
+            problems.add(
+                f"{where}.button", f"{button_text} is already bound: a layer button does only that"
+            )
+            continue
+        layer_buttons.add(code)
+        mapping = _parse_button_map(spec.get("buttons"), f"{where}.buttons", detents, problems)
+        for bcode, button in mapping.items():
+            bname = _name_of(bcode, detents)
+            if bcode in estop_codes:
+                problems.add(
+                    f"{where}.buttons.{bname}",
+                    "the e-stop button is the e-stop in every layer: it cannot be remapped",
+                )
+            elif button.action == "estop":
+                problems.add(
+                    f"{where}.buttons.{bname}",
+                    "an e-stop belongs in the base buttons (the same in every layer)",
+                )
+            elif bcode in axis_buttons:
+                problems.add(f"{where}.buttons.{bname}", "drives a button axis already")
+        out.append(Layer(name.strip(), code, latch, mapping))
+    for layer in out:
+        for bcode in layer.buttons:
+            if bcode in layer_buttons:
+                problems.add(
+                    f"layers.{layer.name}",
+                    f"{_name_of(bcode, detents)} is a layer button elsewhere",
+                )
+    return tuple(out)
+
+
+def _parse_button_order(
+    data: Any, detents: Mapping[str, int], problems: _Problems
+) -> ButtonOrder | None:
+    if data is None:
+        return None
+    if not isinstance(data, dict):
+        problems.add("button_order", 'must be an object like {"first_bit": 0, "buttons": [...]}')
+        return None
+    _check_keys(data, ("first_bit", "buttons"), "button_order", problems)
+    first = data.get("first_bit", 0)
+    if not (isinstance(first, int) and not isinstance(first, bool) and 0 <= first < MASK_BITS):
+        problems.add("button_order.first_bit", f"{_show(first)} is not a bit 0..{MASK_BITS - 1}")
+        return None
+    names = data.get("buttons")
+    if not isinstance(names, list) or not names:
+        problems.add("button_order.buttons", "must be a non-empty list of button names")
+        return None
+    if first + len(names) > MASK_BITS:
+        problems.add(
+            "button_order.buttons",
+            f"{len(names)} buttons from bit {first} do not fit in the {MASK_BITS}-bit mask",
+        )
+        return None
+    codes: list[int] = []
+    for i, key in enumerate(names):
+        code = _control_code(key, detents)
+        if code is None:
+            problems.add(f"button_order.buttons[{i}]", f"{_show(key)} {_CONTROL_HINT}")
+        elif code in codes:
+            problems.add(f"button_order.buttons[{i}]", f"{key} is listed twice")
+        else:
+            codes.append(code)
+    if len(codes) != len(names):
+        return None
+    return ButtonOrder(first, tuple(codes))
+
+
+def _parse_rc_channels(data: Any, problems: _Problems) -> dict[str, int]:
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        problems.add("rc_channels", 'must be an object like {"aux1": 5, "gimbal_pitch": 6}')
+        return {}
+    lo, hi = RC_AUX_CHANNELS
+    out: dict[str, int] = {}
+    for role, channel in data.items():
+        where = f"rc_channels.{role}"
+        if role not in EXTRA_ROLES:
+            problems.add(where, f"{_show(role)} is not one of {', '.join(EXTRA_ROLES)}")
+        elif not (
+            isinstance(channel, int) and not isinstance(channel, bool) and lo <= channel <= hi
+        ):
+            problems.add(where, f"{_show(channel)} is not an RC channel {lo}..{hi}")
+        elif channel in out.values():
+            other = next(r for r, c in out.items() if c == channel)
+            problems.add(where, f"channel {channel} is already given to {other}")
+        else:
+            out[role] = channel
+    return out
 
 
 MAX_PROFILE_BYTES = 1 << 20  # a real profile is a few KiB
@@ -631,13 +1059,63 @@ def profile_to_dict(profile: Profile) -> dict[str, Any]:
     out["axes"] = {
         axis_name(code): _axis_to_dict(cfg) for code, cfg in sorted(profile.axes.items())
     }
-    buttons: dict[str, Any] = {}
-    for code, button in sorted(profile.buttons.items()):
+    name = profile.control_name
+    if profile.detents:
+        out["detents"] = {
+            d.name: {"axis": axis_name(d.axis), **_detent_bound(d)} for d in profile.detents
+        }
+    out["buttons"] = _button_map_to_dict(profile.buttons, name)
+    if profile.button_axes:
+        out["button_axes"] = {
+            a.role: {"up": name(a.up), "down": name(a.down)}
+            | ({"step": a.step} if a.step is not None else {})
+            for a in profile.button_axes
+        }
+    if profile.layers:
+        out["layers"] = [
+            {
+                "name": layer.name,
+                "button": name(layer.button),
+                "latch": layer.latch,
+                "buttons": _button_map_to_dict(layer.buttons, name),
+            }
+            for layer in profile.layers
+        ]
+    if profile.button_order is not None:
+        out["button_order"] = {
+            "first_bit": profile.button_order.first_bit,
+            "buttons": [name(code) for code in profile.button_order.buttons],
+        }
+    if profile.rc_channels:
+        out["rc_channels"] = dict(profile.rc_channels)
+    return out
+
+
+def _detent_bound(detent: Detent) -> dict[str, float]:
+    return {"above": detent.above} if detent.above is not None else {"below": detent.below}  # type: ignore[dict-item]
+
+
+def _button_map_to_dict(
+    buttons: Mapping[int, ButtonConfig], name: Callable[[int], str]
+) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for code, button in sorted(buttons.items()):
         entry: dict[str, Any] = {"action": button.action}
         if button.mode is not None:
             entry["mode"] = button.mode
-        buttons[button_name(code)] = entry
-    out["buttons"] = buttons
+        if button.channel is not None:
+            entry["channel"] = button.channel
+            entry["pwm"] = button.pwm
+        if button.aux is not None:
+            entry["aux"] = button.aux
+            entry["values"] = list(button.values)
+        if button.on != "press":
+            entry["on"] = button.on
+        if button.on in ("hold", "repeat"):
+            entry["hold_s"] = button.hold_s
+        if button.on == "repeat":
+            entry["repeat_s"] = button.repeat_s
+        out[name(code)] = entry
     return out
 
 
