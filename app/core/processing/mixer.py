@@ -12,7 +12,9 @@ Rules, in the words a pilot would use:
 - toe brakes: pedals.
 - Same rank: the device attached first wins. `preferred` (role → device id) overrides all this
   when that device can give the role ("use the twist for yaw even with pedals").
-- Buttons bitmask: from the device that owns roll (else pitch).
+- aux1..aux6, gimbal_pitch / gimbal_yaw: the device attached first that gives them.
+- Buttons bitmask: from the device that owns roll (else pitch), plus every device whose profile
+  states a `button_order` (the pipeline ORs those in).
 No I/O, no Qt, no per-sample work here except `toe_brake_yaw`.
 """
 
@@ -21,7 +23,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from app.core.types import ROLE_UNUSED, ROLES, DeviceInfo, DeviceKind
+from app.core.types import AXIS_ROLES, ROLE_UNUSED, DeviceInfo, DeviceKind
 
 # Rank per role and device kind: lower wins.
 _RANKS: dict[str, dict[str, int]] = {
@@ -99,13 +101,13 @@ def resolve_roles(
     """Decide which device owns each role (see the module docstring for the rules)."""
     preferred = preferred or {}
     owners: dict[str, MixerDevice] = {}
-    for role in ROLES:
+    for role in AXIS_ROLES:
         candidates = [d for d in devices if d.gives(role)]
         if not candidates:
             continue
         chosen = next((d for d in candidates if d.device_id == preferred.get(role)), None)
         if chosen is None:
-            ranks = _RANKS[role]
+            ranks = _RANKS.get(role, {})  # aux and gimbal roles: the device attached first
             chosen = min(candidates, key=lambda d: (ranks.get(d.kind, 5), d.order))
         owners[role] = chosen
     # Brake-derived yaw reads that device's brakes, so it must own them too.

@@ -24,13 +24,15 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from app.core.processing import shaping
+from app.core.processing.controls import ButtonSource, DeviceControls
 from app.core.processing.filters import EmaFilter, OneEuroFilter, SpikeRejector
-from app.core.processing.mixer import MixerDevice, RoleMap, button_bits, device_kind, resolve_roles
+from app.core.processing.mixer import MixerDevice, RoleMap, device_kind, resolve_roles
 from app.core.processing.profiles import AxisConfig, CurveConfig, Profile, check_against_device
 from app.core.processing.shaping import MonotoneCurve, mirrored_points
 from app.core.types import (
     EV_ABS,
     EV_KEY,
+    EXTRA_ROLES,
     ONE_SIDED_ROLES,
     ROLE_UNUSED,
     AxisInfo,
@@ -320,10 +322,8 @@ class AxisChain:
 
 class _Device:
     __slots__ = (
-        "actions",
-        "bits",
-        "buttons_mask",
         "chains",
+        "controls",
         "device_id",
         "info",
         "keys_down",
@@ -340,16 +340,23 @@ class _Device:
         for code, axis in info.axes.items():
             cfg = profile.axes.get(code) or AxisConfig()
             self.chains[code] = AxisChain(axis, cfg)
-        self.actions = {code: b.action_name for code, b in profile.buttons.items()}
-        self.bits = button_bits(info.buttons)
+        self.controls = DeviceControls(profile, info.buttons, info.axes)
         self.keys_down: set[int] = set()
-        self.buttons_mask = 0
+
+    @property
+    def buttons_mask(self) -> int:
+        return self.controls.mask
+
+    def source(self, code: int) -> AxisChain | ButtonSource:
+        return self.chains.get(code) or self.controls.sources[code]
 
     def mixer_view(self) -> MixerDevice:
         roles: dict[str, int] = {}
         for code, chain in self.chains.items():
             if chain.role != ROLE_UNUSED and chain.role not in roles:
                 roles[chain.role] = code
+        for code, source in self.controls.sources.items():
+            roles.setdefault(source.role, code)
         return MixerDevice(
             device_id=self.device_id,
             kind=device_kind(self.info, roles, self.profile.kind),
@@ -358,21 +365,21 @@ class _Device:
             order=self.order,
         )
 
-    def key(self, code: int, down: bool, actions: list[str]) -> None:
+    def key(self, code: int, down: bool, t_ns: int, actions: list[str]) -> None:
         if down:
-            if code not in self.keys_down:
-                self.keys_down.add(code)
-                action = self.actions.get(code)
-                if action is not None:
-                    actions.append(action)
-            bit = self.bits.get(code)
-            if bit is not None:
-                self.buttons_mask |= bit
+            self.keys_down.add(code)
         else:
             self.keys_down.discard(code)
-            bit = self.bits.get(code)
-            if bit is not None:
-                self.buttons_mask &= ~bit
+        self.controls.key(code, down, t_ns, actions)
+
+    def axis_moved(self, chain: AxisChain, t_ns: int, actions: list[str]) -> None:
+        """Hat directions and detents follow their axis."""
+        code = chain.code
+        controls = self.controls
+        if code in controls.hat_limits:
+            controls.hat_axis(code, chain.raw, t_ns, actions)
+        if code in controls.detents:
+            controls.axis_value(code, chain.final, t_ns, actions)
 
 
 class Pipeline:
@@ -390,7 +397,8 @@ class Pipeline:
         self._seq = 0
         self._retired = AxisCounters()
         self._role_map = RoleMap()
-        self._bound: tuple[tuple[str, AxisChain], ...] = ()
+        self._bound: tuple[tuple[str, AxisChain | ButtonSource], ...] = ()
+        self._mask_devices: tuple[_Device, ...] = ()
         self._brakes: tuple[AxisChain, AxisChain] | None = None
         self._buttons_device: _Device | None = None
         self._holding: set[AxisChain] = set()
@@ -462,7 +470,7 @@ class Pipeline:
         role_map = resolve_roles(views, self._preferred)
         bound = []
         for role, (device_id, code) in role_map.sources.items():
-            bound.append((role, self._devices[device_id].chains[code]))
+            bound.append((role, self._devices[device_id].source(code)))
         brakes = None
         if role_map.yaw_from_toe_brakes is not None:
             chains = self._devices[role_map.yaw_from_toe_brakes].chains
@@ -472,8 +480,14 @@ class Pipeline:
         self._role_map = role_map
         self._bound = tuple(bound)
         self._brakes = brakes
-        self._buttons_device = (
-            self._devices.get(role_map.buttons_device) if role_map.buttons_device else None
+        owner = self._devices.get(role_map.buttons_device) if role_map.buttons_device else None
+        self._buttons_device = owner
+        # The mask: the roll owner's buttons in code order, plus every device whose profile
+        # states its own button_order (its bits wherever it put them).
+        self._mask_devices = tuple(
+            d
+            for d in self._devices.values()
+            if d.controls.explicit_order or (d is owner and not d.controls.explicit_order)
         )
 
     # --- the control path ---
@@ -494,27 +508,31 @@ class Pipeline:
                 chain = chains.get(code)
                 if chain is not None:
                     chain.resync(value, t)
+                    device.axis_moved(chain, t, actions)
             for code, value in (batch.resync_keys or {}).items():
-                device.key(code, value != 0, actions)
+                device.key(code, value != 0, t, actions)
         else:
             for event in batch.events:
                 if event.type == EV_ABS:
                     chain = chains.get(event.code)
                     if chain is not None:
                         chain.update(event.value, event.t_read_ns)
+                        device.axis_moved(chain, t, actions)
                         if chain.spike is not None and chain.spike.holding:
                             self._holding.add(chain)
                         if chain.filtered:
                             self._settling.add(chain)
                 elif event.type == EV_KEY and event.value != 2:  # 2 = autorepeat
-                    device.key(event.code, event.value == 1, actions)
+                    device.key(event.code, event.value == 1, t, actions)
         return self._frame(t, tuple(actions))
 
     @property
     def settling(self) -> bool:
         """A spike-held jump or a filter still moving towards a held input: `tick()` has work
         every few ms. False once everything rests (then ticks can stop)."""
-        return bool(self._holding or self._settling)
+        return bool(self._holding or self._settling) or any(
+            d.controls.next_deadline_ns for d in self._devices.values()
+        )
 
     def tick(self, now_ns: int) -> ControlFrame | None:
         """Timers for a still control (evdev sends nothing then): accept spike-held jumps whose
@@ -526,9 +544,29 @@ class Pipeline:
             changed = self._settle(now_ns)
         if self._settling:
             changed = self._relax(now_ns) or changed
-        if not changed:
+        actions: list[str] = []
+        mask = self._mask()
+        for device in list(self._devices.values()):
+            controls = device.controls
+            if changed and controls.detents:
+                for code in controls.detents:
+                    chain = device.chains.get(code)
+                    if chain is not None:
+                        controls.axis_value(code, chain.final, now_ns, actions)
+            deadline = controls.next_deadline_ns
+            if deadline and deadline <= now_ns:
+                before = [s.final for s in controls.sources.values()]
+                controls.tick(now_ns, actions)
+                changed = changed or before != [s.final for s in controls.sources.values()]
+        if not (changed or actions or mask != self._mask()):
             return None
-        return self._frame(now_ns, (), from_input=False)
+        return self._frame(now_ns, tuple(actions), from_input=False)
+
+    def _mask(self) -> int:
+        mask = 0
+        for device in self._mask_devices:
+            mask |= device.controls.mask
+        return mask & 0xFFFFFFFF
 
     def _relax(self, now_ns: int) -> bool:
         changed = False
@@ -569,14 +607,17 @@ class Pipeline:
             left, right = brakes
             values["yaw"] = right.final - left.final
             normalised["yaw"] = right.normalised - left.normalised
-        owner = self._buttons_device
+        aux: dict[str, float] = {}
+        for role in EXTRA_ROLES:
+            if role in values:
+                aux[role] = values.pop(role)
         self._seq += 1
         frame = ControlFrame(
             roll=values["roll"],
             pitch=values["pitch"],
             yaw=values["yaw"],
             throttle=values["throttle"],
-            buttons=owner.buttons_mask if owner is not None else 0,
+            buttons=self._mask(),
             t_event_ns=t_event_ns,
             seq=self._seq,
             t_frame_ns=self._clock(),
@@ -585,6 +626,7 @@ class Pipeline:
             raw=raw,
             normalised=normalised,
             actions=actions,
+            aux=aux,
             from_input=from_input,
         )
         self.last_frame = frame
