@@ -30,6 +30,13 @@ from app.core.link import (
     manual_control_payload,
     read_signing_key,
 )
+from app.core.link.accessories import (
+    GimbalRates,
+    camera_command,
+    encode_pitchyaw_rates,
+    gimbal_center_command,
+    servo_command,
+)
 from app.core.logs.session_log import LogStatus, SessionLog, device_to_dict
 from app.core.processing.pipeline import Pipeline
 from app.core.processing.profiles import (
@@ -251,6 +258,8 @@ class CockpitCore:
         self._listeners: list[Callable[[str, Any], None]] = []
         self._batch_listeners: list[Callable[[InputBatch], None]] = []
         self._latest_frame: ControlFrame | None = None
+        self._gimbal = GimbalRates()
+        self._gimbal_aux: dict[str, float] | None = None  # the last frame out's aux (issue 22)
         self._round_frame: ControlFrame | None = None  # newest frame of this loop round
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -336,6 +345,7 @@ class CockpitCore:
                 on_result=self._on_result,
             )
             self.link.add_listener(self._on_link_event)
+            self._apply_rc_channels()
             self.link.start()
         except (OSError, ValueError) as exc:
             raise CoreError(f"MAVLink connection {self.link_url}: {exc}") from exc
@@ -392,6 +402,18 @@ class CockpitCore:
         self.safety.set_dead_zones(self.pipeline.dead_zones())
         centred = [code for role, code in profile.role_axes().items() if role in CENTRED_ROLES]
         self.loop.set_centred_axes(device_id, centred)
+        self._apply_rc_channels()
+
+    def _apply_rc_channels(self) -> None:
+        """The profiles' RC channels for aux / gimbal roles into the link's map (issue 22)."""
+        link = self.link
+        extra = self.pipeline.rc_channels()
+        if link is None or not extra:
+            return  # no extra channels: the map's own (an unused extra channel is released)
+        try:
+            link.rc_map = link.rc_map.with_extra(extra)
+        except ValueError as exc:
+            log.warning("profile rc_channels %s not used: %s", extra, exc)
 
     def _profile_for(self, info: DeviceInfo) -> Profile:
         for profile in self._forced:
@@ -440,6 +462,9 @@ class CockpitCore:
             self._dispatch(frame)
         link = self.link
         self.safety.tick(now, link.vehicle() if link is not None else None)
+        if self.safety.state is not SafetyState.ENGAGED:
+            self._gimbal_aux = None
+        self._send_gimbal(now)
         if not self._decided_this_round:
             self._log_quiet_row(now)
 
@@ -502,6 +527,8 @@ class CockpitCore:
         assert link is not None
         # The vehicle first: a vehicle change ends the engagement before this frame can go out.
         out = self.safety.filter(frame, self._submit if send else None, link.vehicle())
+        self._gimbal_aux = out.aux if out is not None else None
+        self._send_gimbal(frame.t_frame_ns or self._clock())
         log_ = self.session_log
         if log_ is None:
             return
@@ -542,12 +569,55 @@ class CockpitCore:
                 self.land()
             elif name == "hold":
                 self.hold()
+            elif name == "rtl":
+                self.set_mode("RTL")
+            elif name in ("camera_trigger", "servo", "gimbal_center"):
+                if "estop" not in actions:  # pressed with the e-stop: the e-stop wins
+                    self.payload_command(name, arg)
             elif name == "log_start":
                 self._off_input_thread(self.start_log, self.config.log_dir)
             elif name == "log_stop":
                 self._off_input_thread(self.stop_log)
             elif name == "park":
                 self.park("button")
+
+    # --- issue 22: camera, servo, gimbal ---
+    def payload_command(self, name: str, arg: str = "") -> ControlResult:
+        """A camera shot ("camera_trigger"), a servo ("servo", arg "CHANNEL:PWM") or the gimbal
+        to centre ("gimbal_center"): a request to the authority, refused during an e-stop."""
+        link = self.link
+        if link is None:
+            return ControlResult("refused", "no vehicle link")
+        self._observe_vehicle()
+        if name == "camera_trigger":
+            verb, command, params = camera_command(link.vehicle().autopilot)
+        elif name == "servo":
+            channel, _, pwm = arg.partition(":")
+            verb, command, params = servo_command(int(channel), int(pwm))
+        else:
+            verb, command, params = gimbal_center_command()
+        return self.safety.request_command(
+            verb, lambda: link.vehicle_command(name, verb, command, params)
+        )
+
+    def _send_gimbal(self, now: int) -> None:
+        """Gimbal rates (Gimbal Protocol v2) from the frame the authority let out; a zero rate
+        once when nothing goes out any more. Roles mapped to RC channels go there instead."""
+        link = self.link
+        if link is None:
+            return
+        aux = self._gimbal_aux
+        if aux is not None and link.protocol == "rc-override":
+            aux = {r: v for r, v in aux.items() if r not in link.rc_map.channels}
+        rate = self.pipeline.gimbal_rate_dps()
+        if rate is not None:
+            self._gimbal.max_rate_dps = rate
+        rates = self._gimbal.update(aux, now)
+        if rates is not None:
+            pitch, yaw = rates
+            link.send_message(lambda mav, s, c: encode_pitchyaw_rates(mav, s, c, pitch, yaw))
+
+    # --- end issue 22 ---
 
     @staticmethod
     def _off_input_thread(func: Callable[..., Any], *args: Any) -> None:

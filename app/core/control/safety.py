@@ -541,6 +541,30 @@ class SafetyArbiter:
         self._run(effects)
         return result
 
+    # --- issue 22: payload commands (camera, servo, gimbal) ---
+    def request_command(
+        self, what: str, call: Callable[[], object], why: str = "operator"
+    ) -> EngageResult:
+        """A command that changes what the vehicle carries does (a camera shot, a servo, the
+        gimbal), not how it flies: refused while the e-stop is latched or with no vehicle, else
+        `call` runs outside the lock."""
+        effects = _Effects()
+        with self._lock:
+            if self._state is SafetyState.ESTOP:
+                result = self._refuse_request(
+                    what, f"{self._reason}: reset the e-stop first", effects
+                )
+            elif not self._vehicle.link_up:
+                result = self._refuse_request(what, "no vehicle heartbeat on the link", effects)
+            else:
+                effects.calls.append(call)
+                log.info("%s asked (%s)", what, why)
+                result = EngageResult("done", f"{what} asked: waiting for the vehicle")
+        self._run(effects)
+        return result
+
+    # --- end issue 22 ---
+
     def force_disarm_refused(self, text: str) -> None:
         """The vehicle answered our force-disarm with something else than ACCEPTED (DENIED):
         the e-stop goes on, and its status says so with the vehicle's words."""

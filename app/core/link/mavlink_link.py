@@ -40,6 +40,7 @@ from app.core.link.payload import (
     MANUAL_CONTROL,
     PROTOCOLS,
     RcChannelMap,
+    encode_manual_control,
     manual_control_payload,
     rc_override_payload,
 )
@@ -228,9 +229,7 @@ class MavlinkLink:
         full = ControlFrame(1.0, 1.0, 1.0, 1.0, 0xFFFF_FFFF, 0, 0)
         if self.protocol == MANUAL_CONTROL:
             p = manual_control_payload(full)
-            msg = mav.manual_control_encode(
-                255, p["x"], p["y"], p["z"], p["r"], p["buttons"], p.get("buttons2", 0)
-            )
+            msg = encode_manual_control(mav, 255, p)
         else:
             p = rc_override_payload(full, self.rc_map)
             chans = [p.get(f"ch{n}", 0) for n in range(1, 19)]
@@ -370,10 +369,7 @@ class MavlinkLink:
         mav = self._mav
         if self.protocol == MANUAL_CONTROL:
             p = manual_control_payload(frame)
-            msg = mav.manual_control_encode(
-                self._target[0], p["x"], p["y"], p["z"], p["r"], p["buttons"], p.get("buttons2", 0)
-            )
-            return msg, p
+            return encode_manual_control(mav, self._target[0], p), p
         p = rc_override_payload(frame, self.rc_map)
         chans = [p.get(f"ch{n}", 0) for n in range(1, 19)]
         return mav.rc_channels_override_encode(self._target[0], self._target[1], *chans), p
@@ -946,6 +942,22 @@ class MavlinkLink:
             self._target[0], self._target[1], command, confirmation, *params
         )
         return self._send_other(msg)
+
+    # --- issue 22: payload commands (camera, servo, gimbal); app/core/link/accessories.py ---
+    def vehicle_command(
+        self, name: str, verb: str, command: int, params: tuple[float, ...]
+    ) -> CommandHandle:
+        """A COMMAND_LONG to the vehicle, retried until it answers (the answer in words)."""
+        return self._command(name, verb, command, params)
+
+    def send_message(self, build: Callable[[Any, int, int], Any]) -> bool:
+        """Send `build(mav, target_system, target_component)` now; False with no connection."""
+        with self._send_lock:
+            if self._conn is None:
+                return False
+            return self._write(build(self._mav, self._target[0], self._target[1]))
+
+    # --- end issue 22 ---
 
     @property
     def epoch(self) -> int:

@@ -669,6 +669,29 @@ class Pipeline:
             out["yaw"] = max(self._brakes[0].dead_zone, self._brakes[1].dead_zone)
         return out
 
+    def rc_channels(self) -> dict[str, int]:
+        """Extra role -> RC channel (5..18) from the profiles of the devices that give those
+        roles now (for --protocol rc-override)."""
+        out: dict[str, int] = {}
+        for role, (device_id, _code) in self._role_map.sources.items():
+            channel = self._devices[device_id].profile.rc_channels.get(role)
+            if channel is not None and channel not in out.values():
+                out[role] = channel
+        return out
+
+    def gimbal_rate_dps(self) -> float | None:
+        """Full-deflection gimbal rate from the profile of the device giving gimbal_pitch (else
+        gimbal_yaw); None = not stated there."""
+        for role in ("gimbal_pitch", "gimbal_yaw"):
+            source = self._role_map.sources.get(role)
+            if source is not None:
+                return self._devices[source[0]].profile.gimbal_rate_dps
+        return None
+
+    def layers(self) -> dict[str, str]:
+        """device id -> name of the layer in use ("" = the base map), for the status line."""
+        return {d: dev.controls.layer_name for d, dev in list(self._devices.items())}
+
     def role_sources(self) -> dict[str, tuple[str, int]]:
         """role → (device id, axis code) for roles fed by one axis (session-log replay). Yaw
         derived from toe brakes is absent; its inputs appear as the two toe-brake roles."""

@@ -215,6 +215,7 @@ class Profile:
     button_axes: tuple[ButtonAxis, ...] = ()
     button_order: ButtonOrder | None = None  # None: ascending code order from bit 0, roll owner
     rc_channels: dict[str, int] = field(default_factory=dict)  # extra role -> RC channel 5..18
+    gimbal_rate_dps: float | None = None  # full deflection of gimbal_pitch / gimbal_yaw, °/s
 
     def control_name(self, code: int) -> str:
         """A button, hat direction or detent code as the profile names it."""
@@ -286,7 +287,7 @@ def _number(
     if key not in data or data[key] is None:
         return default
     value = data[key]
-    fieldname = f"{where}.{key}"
+    fieldname = f"{where}.{key}" if where else key
     if not _is_number(value):
         problems.add(fieldname, f"{_show(value)} is not a number")
         return default
@@ -681,6 +682,7 @@ _TOP_KEYS = (
     "button_axes",
     "button_order",
     "rc_channels",
+    "gimbal_rate_dps",
 )
 
 
@@ -764,6 +766,7 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
     layers = _parse_layers(data.get("layers"), detent_codes, buttons, button_axes, problems)
     button_order = _parse_button_order(data.get("button_order"), detent_codes, problems)
     rc_channels = _parse_rc_channels(data.get("rc_channels"), problems)
+    gimbal_rate = _number(data, "gimbal_rate_dps", "", problems, None, 0.0, 720.0, lo_open=True)
 
     if problems.items:
         raise ProfileError(problems.items)
@@ -781,6 +784,7 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
         button_axes=button_axes,
         button_order=button_order,
         rc_channels=rc_channels,
+        gimbal_rate_dps=gimbal_rate,
     )
 
 
@@ -1088,6 +1092,8 @@ def profile_to_dict(profile: Profile) -> dict[str, Any]:
         }
     if profile.rc_channels:
         out["rc_channels"] = dict(profile.rc_channels)
+    if profile.gimbal_rate_dps is not None:
+        out["gimbal_rate_dps"] = profile.gimbal_rate_dps
     return out
 
 
