@@ -30,6 +30,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from app.core.link import FORCE_DISARM_MAGIC, open_mavlink2, reset_parser
 from app.core.sim.autopilots import ARDUPILOT, AUTOPILOTS, PX4, Autopilot, ParamSpec
 from app.core.sim.autopilots import autopilot as autopilot_named
+from app.core.sim.gimbal import SimGimbal
 from app.core.sim.model import (
     ALTCTL,
     LAND,
@@ -82,6 +83,7 @@ _DEFAULT_INTERVALS_S = {
     "ALTITUDE": 0.1,
     "SYSTEM_TIME": 1.0,
     "RC_CHANNELS": 0.2,
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": 0.1,  # the payload (app/core/sim/gimbal.py)
 }
 _REST_STEP_S = 0.02  # physics step while disarmed on the ground (the telemetry's fastest rate)
 _MSG_IDS = {getattr(mav2, f"MAVLINK_MSG_ID_{name}"): name for name in _DEFAULT_INTERVALS_S}
@@ -166,6 +168,7 @@ class SimVehicle:
         self.autopilot: Autopilot = autopilot_named(autopilot)
         self.model = SimVehicleModel(params)
         self.counters = SimCounters()
+        self.gimbal = SimGimbal()  # gimbal and aux channels (issue 22)
         self._dt = 1.0 / physics_hz
         self._lock = threading.Lock()  # the model: stepped here, read by snapshot()
         self._conn: Any = None
@@ -250,6 +253,7 @@ class SimVehicle:
                 dt = self._dt if self.model.armed or not self.model.landed else _REST_STEP_S
                 while now >= next_step and steps < 10:
                     self.model.step(dt)
+                    self.gimbal.step(dt)
                     next_step += dt
                     steps += 1
                 messages = self.model.pop_messages()
@@ -345,11 +349,14 @@ class SimVehicle:
         self.counters.manual_control += 1
         with self._lock:
             self.model.set_pilot_input(msg.x / 1000, msg.y / 1000, msg.z / 1000, msg.r / 1000)
+            self.gimbal.manual_control(msg)
 
     def _on_rc_channels_override(self, msg: Any) -> None:
         if not self._pilot_allowed(msg, msg.target_system):
             return
         self.counters.rc_override += 1
+        with self._lock:
+            self.gimbal.rc_override(msg)
         # Default ArduPilot/PX4 AETR: ch1 roll, ch2 pitch (reversed: low PWM = forward),
         # ch3 throttle, ch4 yaw. 0 / 65535 leave that axis as it was.
         pilot = self.model.pilot
@@ -367,6 +374,23 @@ class SimVehicle:
                 throttle,
                 centred(msg.chan4_raw, pilot.yaw),
             )
+
+    def _on_gimbal_manager_set_pitchyaw(self, msg: Any) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            with self._lock:
+                self.gimbal.set_pitchyaw(msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate)
+
+    def _cmd_gimbal_pitchyaw(self, msg: Any, cmd: int, p: tuple[float, ...]) -> None:
+        # MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: angles and rates in degrees (NaN: not given).
+        with self._lock:
+            self.gimbal.set_pitchyaw(*(math.radians(v) for v in p[:4]))
+        self._ack(msg, cmd, mav2.MAV_RESULT_ACCEPTED)
+
+    def _cmd_payload(self, msg: Any, cmd: int, p: tuple[float, ...]) -> None:
+        # A servo or a camera shot: nothing to move here; taken and recorded.
+        with self._lock:
+            self.gimbal.payload_commands.append((cmd, p))
+        self._ack(msg, cmd, mav2.MAV_RESULT_ACCEPTED)
 
     def _on_command_long(self, msg: Any) -> None:
         if self._for_us(msg.target_system, msg.target_component):
@@ -839,9 +863,14 @@ class SimVehicle:
             )
         if name == "SYSTEM_TIME":
             return mav.system_time_encode(int(time.time() * 1e6), boot_ms)
+        if name == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+            with self._lock:
+                return self.gimbal.attitude_status(mav, boot_ms)
         # RC_CHANNELS: the pilot input as PWM on the AETR channels, once there was any.
         pilot = self.model.pilot
-        unused = [65535] * 14
+        aux = dict(self.gimbal.aux_pwm)
+        unused = [aux.get(channel, 65535) for channel in range(5, 19)]
+        count = max([4, *aux])
         if pilot.t_s is None:
             return mav.rc_channels_encode(boot_ms, 0, *([65535] * 18), 255)
         pwm = [
@@ -850,7 +879,7 @@ class SimVehicle:
             round(1000 + 1000 * pilot.throttle),
             round(1500 + 500 * pilot.yaw),
         ]
-        return mav.rc_channels_encode(boot_ms, 4, *pwm, *unused, 255)
+        return mav.rc_channels_encode(boot_ms, count, *pwm, *unused, 255)
 
 
 _COMMANDS = {
@@ -864,6 +893,10 @@ _COMMANDS = {
     mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: SimVehicle._cmd_request_message,
     mav2.MAV_CMD_GET_HOME_POSITION: SimVehicle._cmd_request_message,
     mav2.MAV_CMD_REQUEST_PROTOCOL_VERSION: SimVehicle._cmd_request_message,
+    1000: SimVehicle._cmd_gimbal_pitchyaw,  # MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW
+    mav2.MAV_CMD_DO_SET_SERVO: SimVehicle._cmd_payload,
+    mav2.MAV_CMD_IMAGE_START_CAPTURE: SimVehicle._cmd_payload,
+    mav2.MAV_CMD_DO_DIGICAM_CONTROL: SimVehicle._cmd_payload,
 }
 
 
