@@ -2,8 +2,10 @@
 is mount pitch in rate mode): the X52 recording's slider, mapped by the shipped X52 profile to
 aux2 and by its `rc_channels` to RC6, goes out through `--protocol rc-override` and tilts the
 mount, as the vehicle's own GIMBAL_DEVICE_ATTITUDE_STATUS shows (requested with
-MAV_CMD_SET_MESSAGE_INTERVAL on a second, observer link). Instance 6 only; skipped where
-../shared/sitl is absent. The autopilot is always stopped (SIGTERM, then SIGKILL)."""
+MAV_CMD_SET_MESSAGE_INTERVAL on a second, observer link); and the hat, by the profile's
+button_axes, as Gimbal Protocol v2 rates (GIMBAL_MANAGER_SET_PITCHYAW) tilts it too.
+Instance 6 only; skipped where ../shared/sitl is absent. The autopilot is always stopped
+(SIGTERM, then SIGKILL)."""
 
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ INSTANCE = 6
 GCS_PORT = 14550 + 10 * INSTANCE  # 14610: where its SERIAL0 sends
 OBSERVER_PORT = 14700 + INSTANCE
 ABS_THROTTLE = 6
+HAT0Y = 0x11
 
 pytestmark = [
     pytest.mark.sitl,
@@ -125,21 +128,69 @@ def arducopter(tmp_path):
             pass
 
 
-def test_x52_slider_on_aux2_rc6_tilts_the_arducopter_mount(arducopter):
-    watch = MountWatch()
-    desc, events = evemu.parse_file(FIXTURE)
+def _x52_device(events, desc) -> FakeInputDevice:
     first = {e.code: e.value for e in events[:8] if e.type == EV_ABS}
     axes = {
         code: (lo, hi, fuzz, flat, first.get(code, min(max(0, lo), hi)))
         for code, (lo, hi, fuzz, flat, _res) in desc.absinfo.items()
     }
-    device = FakeInputDevice(
+    return FakeInputDevice(
         name=desc.name,
         vendor=desc.vendor,
         product=desc.product,
         axes=axes,
         keys=sorted(desc.bits[EV_KEY]),
     )
+
+
+def test_x52_hat_gimbal_rates_tilt_the_arducopter_mount(arducopter):
+    """The hat, by the shipped profile's button_axes, as GIMBAL_MANAGER_SET_PITCHYAW rates
+    (manual-control protocol): held up, the mount tilts up from its -90° rest."""
+    watch = MountWatch()
+    desc, events = evemu.parse_file(FIXTURE)
+    device = _x52_device(events, desc)
+    core = CockpitCore(CoreConfig(sources=[], mavlink=f"udpin:127.0.0.1:{GCS_PORT}"))
+    core.start()
+    core.add_source(EvdevSource(device))
+    stop = threading.Event()
+    thread = threading.Thread(target=core.run_input, args=(stop,))
+    thread.start()
+    try:
+        wait_until(lambda: core.link.vehicle().link_up, 60.0, "ArduCopter's heartbeat")
+        rest = [(e.type, e.code, e.value) for e in events[:8] if e.type in (EV_ABS, EV_KEY)]
+        device.send(*rest, (EV_SYN, SYN_REPORT, 0))
+        wait_until(
+            lambda: watch.pitch is not None and watch.pitch < -45.0,
+            30.0,
+            lambda: f"GIMBAL_DEVICE_ATTITUDE_STATUS with the mount down (pitch {watch.pitch})",
+        )
+        start_pitch = watch.pitch
+        core.engage()
+        wait_until(
+            lambda: core.safety.state is SafetyState.ENGAGED,
+            10.0,
+            lambda: f"engaged ({core.safety.reason})",
+        )
+        device.send((EV_ABS, HAT0Y, -1), (EV_SYN, SYN_REPORT, 0))  # hat up, held
+        tilted = wait_until(
+            lambda: watch.pitch is not None and watch.pitch > start_pitch + 20.0 and watch.pitch,
+            20.0,
+            lambda: f"the mount tilting up from {start_pitch:.1f}° (now {watch.pitch})",
+        )
+        assert tilted > start_pitch + 20.0
+        device.send((EV_ABS, HAT0Y, 0), (EV_SYN, SYN_REPORT, 0))
+    finally:
+        stop.set()
+        core.wake()
+        thread.join(timeout=3)
+        core.stop()
+        watch.close()
+
+
+def test_x52_slider_on_aux2_rc6_tilts_the_arducopter_mount(arducopter):
+    watch = MountWatch()
+    desc, events = evemu.parse_file(FIXTURE)
+    device = _x52_device(events, desc)
     core = CockpitCore(
         CoreConfig(sources=[], mavlink=f"udpin:127.0.0.1:{GCS_PORT}", protocol="rc-override")
     )
