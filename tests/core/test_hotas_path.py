@@ -116,3 +116,78 @@ def test_x52_recording_moves_aux2_and_the_gimbal_of_the_built_in_vehicle(hotas_c
     core.disengage()
     assert wait_until(lambda: core.safety.state is SafetyState.DISENGAGED, 2.0)
     assert sim.gimbal.pitch_deg == pytest.approx(held, abs=0.5)
+
+
+def test_buttons_ask_land_and_servo_through_the_authority_and_the_estop_stops_them(tmp_path):
+    """A user's X52 profile with a layer: trigger = servo, shifted trigger = land (on release);
+    the built-in vehicle takes the servo command and lands; after the e-stop a servo press is
+    refused and never reaches the vehicle."""
+    import json
+
+    from app.core.processing.profiles import load_profile, profile_to_dict
+
+    shipped = load_profile(Path(__file__).resolve().parents[2] / "profiles" / "saitek-x52.json")
+    doc = profile_to_dict(shipped)
+    doc["buttons"]["BTN_TRIGGER"] = {"action": "servo", "channel": 9, "pwm": 1900}
+    doc["layers"] = [
+        {
+            "name": "shift",
+            "button": "BTN_PINKIE",
+            "buttons": {"BTN_TRIGGER": {"action": "land", "on": "release"}},
+        }
+    ]
+    path = tmp_path / "x52.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    desc, events = evemu.parse_file(FIXTURE)
+    reports = _reports(events)
+    first = dict(((t, c), v) for t, c, v in reports[0][1])
+    axes = {
+        code: (lo, hi, fuzz, flat, first.get((EV_ABS, code), min(max(0, lo), hi)))
+        for code, (lo, hi, fuzz, flat, _res) in desc.absinfo.items()
+    }
+    device = FakeInputDevice(
+        name=desc.name,
+        vendor=desc.vendor,
+        product=desc.product,
+        axes=axes,
+        keys=sorted(desc.bits[EV_KEY]),
+    )
+    core = CockpitCore(CoreConfig(sources=[], profile_paths=[path]))
+    notices: list[str] = []
+    core.add_listener(lambda kind, payload: kind == "notice" and notices.append(str(payload)))
+    core.start()
+    core.add_source(EvdevSource(device))
+    stop = threading.Event()
+    thread = threading.Thread(target=core.run_input, args=(stop,))
+    thread.start()
+    trigger, pinkie, estop = 0x120, 0x125, 0x12B
+    try:
+        sim = core.sim_vehicle
+        assert wait_until(lambda: core.link.vehicle().link_up, 5.0)
+        device.send(*reports[0][1], (EV_SYN, SYN_REPORT, 0))
+        assert wait_until(lambda: core.snapshot().frame is not None, 2.0)
+        device.send((EV_KEY, trigger, 1), (EV_SYN, SYN_REPORT, 0))
+        assert wait_until(lambda: sim.gimbal.payload_commands, 3.0), "servo command not taken"
+        assert sim.gimbal.payload_commands[-1][1][:2] == (9.0, 1900.0)
+        device.send((EV_KEY, trigger, 0), (EV_SYN, SYN_REPORT, 0))
+        device.send((EV_KEY, pinkie, 1), (EV_SYN, SYN_REPORT, 0))
+        device.send((EV_KEY, trigger, 1), (EV_SYN, SYN_REPORT, 0))
+        assert len(sim.gimbal.payload_commands) == 1  # shifted: no servo on the press
+        device.send((EV_KEY, trigger, 0), (EV_SYN, SYN_REPORT, 0))  # land, on release
+        assert wait_until(lambda: core.link.vehicle().mode.endswith("LAND"), 3.0), (
+            core.link.vehicle().mode
+        )
+        device.send((EV_KEY, pinkie, 0), (EV_KEY, estop, 1), (EV_SYN, SYN_REPORT, 0))
+        assert wait_until(lambda: core.safety.state is SafetyState.ESTOP, 2.0)
+        device.send((EV_KEY, estop, 0), (EV_KEY, trigger, 1), (EV_SYN, SYN_REPORT, 0))
+        device.send((EV_KEY, trigger, 0), (EV_SYN, SYN_REPORT, 0))
+        # The authority says no; the vehicle never sees a second servo command.
+        assert wait_until(lambda: any("servo 9 to 1900 µs refused" in n for n in notices), 2.0)
+        beats = sim.counters.gcs_heartbeats
+        assert wait_until(lambda: sim.counters.gcs_heartbeats >= beats + 1, 3.0)
+        assert len(sim.gimbal.payload_commands) == 1
+    finally:
+        stop.set()
+        core.wake()
+        thread.join(timeout=3)
+        core.stop()
