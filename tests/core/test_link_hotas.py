@@ -52,6 +52,8 @@ def test_rc_override_sends_mapped_aux_channels_and_releases_absent_ones():
     assert p["ch6"] == 2000
     assert p["ch12"] == 1250
     assert p["ch5"] == 0  # aux1 mapped but nothing gives it now: released
+    p = rc_override_payload(frame(), rc)
+    assert p["ch12"] == 65534  # on ch9-18 release is UINT16_MAX-1 (0 would mean "ignore")
     assert (p["ch1"], p["ch3"]) == (1500, 1000)  # the sticks as before
     with pytest.raises(LinkError, match="channel 3 given to both throttle and aux1"):
         RcChannelMap().with_extra({"aux1": 3})

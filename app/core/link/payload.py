@@ -13,13 +13,15 @@ from app.core.types import AUX_ROLES, AXIS_ROLES, CENTRED_ROLES, EXTRA_ROLES, Co
 MANUAL_CONTROL = "manual-control"
 RC_OVERRIDE = "rc-override"
 PROTOCOLS = (MANUAL_CONTROL, RC_OVERRIDE)
+RC_RELEASE_HIGH = 65534  # RC_CHANNELS_OVERRIDE ch9-18: back to the RC radio
 
 
 @dataclass(frozen=True, slots=True)
 class RcChannelMap:
     """RC_CHANNELS_OVERRIDE layout: role -> channel (1..18), and the roles sent reversed. Extra
     roles (aux1..aux6, gimbal_pitch / gimbal_yaw) come from the profiles' `rc_channels`
-    (`with_extra`); an extra role nothing gives at the moment releases its channel (0).
+    (`with_extra`); an extra role nothing gives at the moment releases its channel (0 on
+    ch1-8, RC_RELEASE_HIGH on ch9-18).
 
     Default is ArduPilot's AETR with pitch reversed: stick forward (pitch > 0) = lower PWM, as a
     transmitter does it. Centred roles map [-1, 1] to 1000..2000 µs, one-sided [0, 1] likewise."""
@@ -115,7 +117,9 @@ def rc_override_payload(frame: ControlFrame, rc_map: RcChannelMap) -> dict[str, 
         if role in EXTRA_ROLES:
             extra = frame.aux.get(role)
             if extra is None:
-                payload[f"ch{channel}"] = 0  # nothing gives it now: release the channel
+                # Nothing gives it now: release the channel (MAVLink: 0 on ch1-8, UINT16_MAX-1
+                # on ch9-18, where 0 means "ignore").
+                payload[f"ch{channel}"] = 0 if channel <= 8 else RC_RELEASE_HIGH
                 continue
             value = extra
         else:
