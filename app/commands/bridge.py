@@ -277,8 +277,29 @@ def _status_line(core, started: float) -> str:
         radio = f" | radio {link.bytes_per_s:.0f}/{link.budget_bytes_per_s:.0f} B/s"
     return (
         f"[{time.monotonic() - started:6.1f}s] {snap.safety_state.value}{reason} | send {rate} "
-        f"{lat}{radio} | {sticks} | {vehicle}{detail}"
+        f"{lat}{radio} | {sticks} | {vehicle}{detail}{_hotas_text(core, f)}"
     )
+
+
+def _hotas_text(core, frame) -> str:
+    """Issue 22: the layer in use, the aux values, and which button each set mask bit is (with
+    its device when several devices fill the mask)."""
+    pipeline = getattr(core, "pipeline", None)  # a core seen only through its snapshot: none
+    if pipeline is None:
+        return ""
+    parts = [f"layer {name}" for name in pipeline.layers().values() if name]
+    if frame is not None and frame.aux:
+        parts.append(" ".join(f"{role} {value:+.2f}" for role, value in frame.aux.items()))
+    if frame is not None and frame.buttons:
+        layout = pipeline.mask_layout()
+        several = len({device for device, _name in layout.values()}) > 1
+        names = []
+        for bit in range(32):
+            if frame.buttons >> bit & 1:
+                device, name = layout.get(bit, ("?", f"bit {bit}"))
+                names.append(f"{name}@{device}" if several else name)
+        parts.append("buttons " + " ".join(names))
+    return "".join(f" | {part}" for part in parts)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -231,3 +231,28 @@ def test_mask_carries_32_buttons_in_the_stated_order_and_from_two_devices():
     assert f.buttons == 1 << 0
     f = p.process(batch("h", 2 * MS, key(TRIGGER, 1), abs_(HAT0Y, -1)))
     assert f.buttons == (1 << 0) | (1 << 16) | (1 << 17)
+
+
+def test_mask_layout_names_device_and_control_per_bit_and_layers_are_reported(hotas):
+    layout = hotas.mask_layout()
+    assert layout == {16: ("h", "BTN_TRIGGER"), 17: ("h", "HAT0_UP"), 18: ("h", "THR_IDLE")}
+    assert hotas.layers() == {"h": ""}
+    hotas.process(batch("h", 1 * MS, key(PINKIE, 1)))
+    assert hotas.layers() == {"h": "shift"}
+    plain = Pipeline()
+    plain.attach("h", INFO, _profile(button_order=None))
+    layout = plain.mask_layout()
+    assert layout[0] == ("h", "BTN_TRIGGER") and layout[31] == ("h", "BTN_TRIGGER_HAPPY19")
+    assert len(layout) == 32
+
+
+def test_bridge_status_line_names_layer_aux_and_pressed_buttons(hotas):
+    from types import SimpleNamespace
+
+    from app.commands.bridge import _hotas_text
+
+    hotas.process(batch("h", 1 * MS, key(PINKIE, 1)))
+    f = hotas.process(batch("h", 2 * MS, key(TRIGGER, 1), abs_(RX, 255)))
+    text = _hotas_text(SimpleNamespace(pipeline=hotas), f)
+    assert text.startswith(" | layer shift | aux1 +1.00 ")
+    assert text.endswith(" | buttons BTN_TRIGGER")

@@ -688,6 +688,16 @@ class Pipeline:
                 return self._devices[source[0]].profile.gimbal_rate_dps
         return None
 
+    def mask_layout(self) -> dict[int, tuple[str, str]]:
+        """Bit of the 32-bit MANUAL_CONTROL mask -> (device id, control name as its profile
+        names it): what the status line and the window show for each bit."""
+        out: dict[int, tuple[str, str]] = {}
+        for device in self._mask_devices:
+            profile = device.profile
+            for code, bit in device.controls.bits.items():
+                out.setdefault(bit.bit_length() - 1, (device.device_id, profile.control_name(code)))
+        return dict(sorted(out.items()))
+
     def layers(self) -> dict[str, str]:
         """device id -> name of the layer in use ("" = the base map), for the status line."""
         return {d: dev.controls.layer_name for d, dev in list(self._devices.items())}
