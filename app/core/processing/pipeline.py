@@ -329,6 +329,7 @@ class _Device:
         "keys_down",
         "order",
         "profile",
+        "watched",
     )
 
     def __init__(self, device_id: str, info: DeviceInfo, profile: Profile, order: int) -> None:
@@ -341,6 +342,8 @@ class _Device:
             cfg = profile.axes.get(code) or AxisConfig()
             self.chains[code] = AxisChain(axis, cfg)
         self.controls = DeviceControls(profile, info.buttons, info.axes)
+        # Axes whose moves drive buttons (hat directions, detents): checked per event.
+        self.watched = frozenset(self.controls.hat_limits) | frozenset(self.controls.detents)
         self.keys_down: set[int] = set()
 
     @property
@@ -399,6 +402,7 @@ class Pipeline:
         self._role_map = RoleMap()
         self._bound: tuple[tuple[str, AxisChain | ButtonSource], ...] = ()
         self._mask_devices: tuple[_Device, ...] = ()
+        self._extra_bound: tuple[str, ...] = ()
         self._brakes: tuple[AxisChain, AxisChain] | None = None
         self._buttons_device: _Device | None = None
         self._holding: set[AxisChain] = set()
@@ -484,6 +488,7 @@ class Pipeline:
         self._buttons_device = owner
         # The mask: the roll owner's buttons in code order, plus every device whose profile
         # states its own button_order (its bits wherever it put them).
+        self._extra_bound = tuple(r for r in EXTRA_ROLES if r in role_map.sources)
         self._mask_devices = tuple(
             d
             for d in self._devices.values()
@@ -508,7 +513,8 @@ class Pipeline:
                 chain = chains.get(code)
                 if chain is not None:
                     chain.resync(value, t)
-                    device.axis_moved(chain, t, actions)
+                    if code in device.watched:
+                        device.axis_moved(chain, t, actions)
             for code, value in (batch.resync_keys or {}).items():
                 device.key(code, value != 0, t, actions)
         else:
@@ -517,7 +523,8 @@ class Pipeline:
                     chain = chains.get(event.code)
                     if chain is not None:
                         chain.update(event.value, event.t_read_ns)
-                        device.axis_moved(chain, t, actions)
+                        if event.code in device.watched:
+                            device.axis_moved(chain, t, actions)
                         if chain.spike is not None and chain.spike.holding:
                             self._holding.add(chain)
                         if chain.filtered:
@@ -563,8 +570,11 @@ class Pipeline:
         return self._frame(now_ns, tuple(actions), from_input=False)
 
     def _mask(self) -> int:
+        devices = self._mask_devices
+        if len(devices) == 1:
+            return devices[0].controls.mask & 0xFFFFFFFF
         mask = 0
-        for device in self._mask_devices:
+        for device in devices:
             mask |= device.controls.mask
         return mask & 0xFFFFFFFF
 
@@ -608,8 +618,8 @@ class Pipeline:
             values["yaw"] = right.final - left.final
             normalised["yaw"] = right.normalised - left.normalised
         aux: dict[str, float] = {}
-        for role in EXTRA_ROLES:
-            if role in values:
+        if self._extra_bound:
+            for role in self._extra_bound:
                 aux[role] = values.pop(role)
         self._seq += 1
         frame = ControlFrame(
