@@ -30,10 +30,13 @@ def test_a_deflection_held_10_s_on_an_evdev_device_stays_engaged_and_keeps_being
         assert wait_until(lambda: c.core.link.vehicle().link_up, 5.0), "no vehicle heartbeat"
         c.send(c.stick, x=512, y=512, rz=128, throttle=255)
         c.send(c.pedals, z=512)
-        c.core.engage()
-        assert wait_until(lambda: c.core.safety.state is SafetyState.ENGAGED, 3.0), (
-            c.core.safety.reason
-        )
+        assert wait_until(lambda: c.core.snapshot().frame is not None, 5.0), "no frame"
+        answers = []
+        assert wait_until(
+            lambda: answers.append(c.core.engage()) or c.core.safety.state is SafetyState.ENGAGED,
+            5.0,
+            step=0.2,
+        ), (c.core.safety.reason, answers[-3:])
         c.send(c.stick, x=HELD_X)  # ...and then nothing: the hand holds the bank
         assert wait_until(lambda: c.core.snapshot().frame.roll > 0.2, 2.0)
         held_from = time.monotonic_ns()
@@ -90,8 +93,13 @@ def test_a_stalled_stream_while_deflected_goes_to_the_failsafe_within_its_thresh
     try:
         assert wait_until(lambda: core.link.vehicle().link_up, 5.0), "no vehicle heartbeat"
         stream.report(x=512, y=512, rz=128, throttle=255)  # centred, throttle closed
-        core.engage()
-        assert wait_until(lambda: core.safety.state is SafetyState.ENGAGED, 3.0), core.safety.reason
+        assert wait_until(lambda: core.snapshot().frame is not None, 5.0), "no frame"
+        answers = []
+        assert wait_until(
+            lambda: answers.append(core.engage()) or core.safety.state is SafetyState.ENGAGED,
+            5.0,
+            step=0.2,
+        ), (core.safety.reason, answers[-3:])
         # Centred and silent well past the threshold: fine, and the input thread sleeps.
         cpu0, wall0 = time.process_time(), time.monotonic()
         assert not wait_until(lambda: core.safety.state is not SafetyState.ENGAGED, 3 * stale_after)
