@@ -211,8 +211,8 @@ def _status_line(core, started: float) -> str:
     rate = f"{link.send_rate_hz:5.0f} Hz" if link else "  -  "
     lat = (
         f"p50 {link.latency_p50_ms:.3f} ms p99 {link.latency_p99_ms:.3f} ms"
-        if link and link.frames_sent
-        else "p50 - p99 -"
+        if link and link.latency_p50_ms is not None and link.latency_p99_ms is not None
+        else "p50 - p99 -"  # no frame from input measured yet (only the authority's own)
     )
     vehicle = (
         f"{v.mode or '?'} {'ARMED' if v.armed else 'disarmed'} alt {v.alt_m:6.1f} m "

@@ -26,6 +26,7 @@ a deadline; nothing here sleeps for a fixed time to let something happen.
 from __future__ import annotations
 
 import contextlib
+import io
 import math
 import os
 import re
@@ -828,8 +829,7 @@ class StickStream:
         return self.t_closed
 
     def _write(self, text: str) -> None:
-        data = text.encode() if "b" in getattr(self._sink, "mode", "b") else text
-        self._sink.write(data)
+        self._sink.write(text if isinstance(self._sink, io.TextIOBase) else text.encode())
         self._sink.flush()
 
     def _raw(self) -> dict[int, int]:

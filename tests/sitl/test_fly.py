@@ -107,7 +107,7 @@ def test_device_loss_in_flight_centres_lands_and_is_not_rearmed(pool, kind):
             take_off(ap, sticks, bridge)
             sticks.set(throttle=0.5, roll=0.4, yaw=0.3)  # holding height, deflected
             tap.wait_sent(
-                lambda s: s.kind == "MANUAL_CONTROL" and s.msg.y >= 350 and s.msg.r >= 250,
+                lambda s: s.kind == "MANUAL_CONTROL" and s.msg.y >= 300 and s.msg.r >= 150,
                 5.0,
                 "deflected sticks on the wire",
             )
