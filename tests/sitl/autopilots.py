@@ -766,6 +766,25 @@ class Bridge:
         return self.proc.returncode
 
 
+@contextlib.contextmanager
+def running(*bridges: Bridge, tap: Tap | None = None) -> Iterator[None]:
+    """The bridges are stopped at the end, whatever happened; a failed assertion inside
+    carries their output (and the last messages the tap saw them send)."""
+    try:
+        yield
+    except AssertionError as exc:
+        parts = [str(exc)]
+        for bridge in bridges:
+            parts.append(f"--- bridge {' '.join(bridge.args)}\n{bridge.tail()}")
+        if tap is not None:
+            recent = [f"{s.t:.2f} {s.msg}" for s in tap.sent[-5:]]
+            parts.append("--- last sent\n" + "\n".join(recent))
+        raise AssertionError("\n".join(parts)) from None
+    finally:
+        for bridge in bridges:
+            bridge.stop()
+
+
 # ---------------------------------------------------------------------------------------------
 LOGITECH_FIXTURE = REPO / "tests" / "fixtures" / "logitech-extreme-3d-pro.evemu"
 

@@ -19,6 +19,7 @@ from tests.sitl.autopilots import (
     StickStream,
     is_arm_request,
     is_force_disarm,
+    running,
     sticks_centred,
     sticks_neutral,
     tapped,
@@ -46,15 +47,12 @@ def stick_bridge(tap, *extra: str) -> tuple[Bridge, StickStream]:
     return bridge, StickStream(bridge.proc.stdin)
 
 
-def take_off(ap, sticks: StickStream, bridge: Bridge) -> None:
+def take_off(ap, sticks: StickStream) -> None:
     """Armed by the bridge (--arm), then full climb to above 3 m."""
     obs = ap.observer
-    try:
-        obs.wait(lambda v: v.armed, ARM_S, f"{ap.label} armed by the bridge")
-        sticks.set(throttle=0.85)
-        obs.wait(lambda v: (v.alt_m or 0) > 3.0, CLIMB_S, f"{ap.label} above 3 m")
-    except AssertionError as exc:
-        raise AssertionError(f"{exc}\n{bridge.tail()}") from None
+    obs.wait(lambda v: v.armed, ARM_S, f"{ap.label} armed by the bridge")
+    sticks.set(throttle=0.85)
+    obs.wait(lambda v: (v.alt_m or 0) > 3.0, CLIMB_S, f"{ap.label} above 3 m")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -63,15 +61,14 @@ def test_mode_names_are_accepted_and_shown_in_the_status_line(pool, kind):
     with tapped(ap) as tap:
         for mode in MODES[kind]:
             bridge = Bridge("--source", "demo", "--mavlink", tap.url, "--mode", mode)
-            try:
+            with running(bridge, tap=tap):
                 t_ok, _ = bridge.wait_line(rf"mode {mode} accepted", 30.0)
                 wanted = ap.mode_number(mode)
                 ap.observer.wait(
                     lambda v, wanted=wanted: v.custom_mode == wanted, 10.0, f"heartbeat in {mode}"
                 )
                 bridge.wait_line(rf"^\[.*\| {mode} (ARMED|disarmed)", 5.0, since=t_ok)
-            finally:
-                assert bridge.stop() == 0, bridge.tail()
+            assert bridge.proc.returncode == 0, bridge.tail()
 
 
 def test_an_unknown_mode_fails_before_connecting_and_lists_the_modes(tmp_path):
@@ -103,8 +100,8 @@ def test_device_loss_in_flight_centres_lands_and_is_not_rearmed(pool, kind):
     obs = ap.observer
     with tapped(ap) as tap:
         bridge, sticks = stick_bridge(tap, "--engage", "--arm", "--mode", HOLD_MODE[kind])
-        try:
-            take_off(ap, sticks, bridge)
+        with running(bridge, tap=tap):
+            take_off(ap, sticks)
             sticks.set(throttle=0.5, roll=0.4, yaw=0.3)  # holding height, deflected
             tap.wait_sent(
                 lambda s: s.kind == "MANUAL_CONTROL" and s.msg.y >= 300 and s.msg.r >= 150,
@@ -140,8 +137,6 @@ def test_device_loss_in_flight_centres_lands_and_is_not_rearmed(pool, kind):
                     if is_arm_request(s.msg)]
             assert not arms, f"arm requested after the device loss: {arms[0].msg}"
             assert obs.snapshot().alt_m < 1.0
-        finally:
-            bridge.stop()
 
 
 @pytest.mark.parametrize("kind", [ARDUCOPTER], indirect=True)
@@ -152,8 +147,8 @@ def test_rc_override_flies_arducopter_with_our_pwm(pool, kind):
         bridge, sticks = stick_bridge(
             tap, "--protocol", "rc-override", "--engage", "--arm", "--mode", "ALT_HOLD"
         )
-        try:
-            take_off(ap, sticks, bridge)
+        with running(bridge, tap=tap):
+            take_off(ap, sticks)
             sticks.set(throttle=0.6, roll=0.3)
             sent = tap.wait_sent(
                 lambda s: s.kind == "RC_CHANNELS_OVERRIDE" and s.msg.chan1_raw >= 1640,
@@ -172,8 +167,6 @@ def test_rc_override_flies_arducopter_with_our_pwm(pool, kind):
             assert not tap.messages("MANUAL_CONTROL")
             sticks.close()  # land failsafe: leaves it landed and disarmed for the next test
             obs.wait(lambda v: not v.armed, LANDED_S, "landed and disarmed by itself")
-        finally:
-            bridge.stop()
 
 
 def test_estop_in_the_air_disarms_within_2_s_and_no_stick_follows(pool, kind):
@@ -181,8 +174,8 @@ def test_estop_in_the_air_disarms_within_2_s_and_no_stick_follows(pool, kind):
     obs = ap.observer
     with tapped(ap) as tap:
         bridge, sticks = stick_bridge(tap, "--engage", "--arm", "--mode", HOLD_MODE[kind])
-        try:
-            take_off(ap, sticks, bridge)
+        with running(bridge, tap=tap):
+            take_off(ap, sticks)
             sticks.set(throttle=0.6, roll=0.3)
             tap.wait_sent(
                 lambda s: s.kind == "MANUAL_CONTROL" and s.msg.y >= 250, 5.0, "roll on the wire"
@@ -199,8 +192,6 @@ def test_estop_in_the_air_disarms_within_2_s_and_no_stick_follows(pool, kind):
             assert not after, f"{len(after)} MANUAL_CONTROL with sticks after the e-stop"
             # It falls; let it come to rest so the next test may reuse it.
             obs.wait(lambda v: (v.alt_m or 0) < 0.5, 30.0, "on the ground")
-        finally:
-            bridge.stop()
 
 
 def test_started_one_second_after_the_autopilot_arms_once_ready_climbs_and_turns(pool, kind):
@@ -210,7 +201,7 @@ def test_started_one_second_after_the_autopilot_arms_once_ready_climbs_and_turns
         # One second after the autopilot's start (its first heartbeat may come later).
         wait_until(lambda: time.monotonic() >= ap.t_started + 1.0, 2.0, "1 s after start")
         bridge = Bridge("--source", "demo", "--mavlink", tap.url, "--engage", "--arm")
-        try:
+        with running(bridge, tap=tap):
             # The demo pilot idles 5 s of every 60 s cycle: an ArduCopter that is ready only
             # after ~25 s is armed in the next idle phase.
             arm_timeout = 45.0 if kind == PX4 else 120.0
@@ -232,18 +223,13 @@ def test_started_one_second_after_the_autopilot_arms_once_ready_climbs_and_turns
             )
             armed_once = [c for c in obs.snapshot().armed_changes if c[1] and c[0] <= t_armed]
             assert len(armed_once) == 1, obs.snapshot().armed_changes
-        except AssertionError as exc:
-            raise AssertionError(f"{exc}\n{bridge.tail()}") from None
-        finally:
-            bridge.stop()
 
 
 def test_autopilot_killed_while_engaged_link_lost_in_time_restart_not_flown(pool, kind):
     ap = pool.fresh(kind)
-    obs = ap.observer
     with tapped(ap) as tap:
         bridge, sticks = stick_bridge(tap, "--engage")
-        try:
+        with running(bridge, tap=tap):
             bridge.wait_line(r"-> ENGAGED", 30.0)
             tap.wait_sent(lambda s: s.kind == "MANUAL_CONTROL", 5.0, "sticks on the wire")
             # How the vehicle talks to the bridge decides the documented link-loss time.
@@ -271,7 +257,7 @@ def test_autopilot_killed_while_engaged_link_lost_in_time_restart_not_flown(pool
                 if s.kind != "MANUAL_CONTROL" or not sticks_neutral(s.msg)
             ]
             assert not flown, f"{len(flown)} stick messages to the restarted vehicle: {flown[:1]}"
-            assert not obs.snapshot().armed
+            assert not ap.observer.snapshot().armed
             # Engaged anew (the neutral check first): the sticks flow again.
             sticks.set(roll=0.0, throttle=0.0)
             sticks.wait_settled()
@@ -285,9 +271,5 @@ def test_autopilot_killed_while_engaged_link_lost_in_time_restart_not_flown(pool
                 "sticks flow after engaging anew",
                 since=t_engage,
             )
-        except AssertionError as exc:
-            raise AssertionError(f"{exc}\n{bridge.tail()}") from None
-        finally:
-            bridge.stop()
-            pool.stop_all()  # a restarted autopilot is not left for another module
+        pool.stop_all()  # a restarted autopilot is not left for another module
 
