@@ -319,6 +319,8 @@ class Tap:
         self.last_from_vehicle: dict[tuple[str, int], float] = {}
         self.vehicle_messages: dict[tuple[str, int], int] = {}
         self.vehicle_system: dict[tuple[str, int], int] = {}
+        self.vehicle_types: dict[str, int] = {}  # message kinds the vehicles sent the bridge
+        self.vehicle_said: list[tuple[float, str]] = []  # their COMMAND_ACKs and STATUSTEXTs
         self.dropped = 0
         self._stop = threading.Event()
         self._wake_r, self._wake_w = os.pipe()
@@ -399,8 +401,14 @@ class Tap:
             self.last_from_vehicle[addr] = now
             self.vehicle_messages[addr] = self.vehicle_messages.get(addr, 0) + len(messages)
             for msg in messages:
-                if msg.get_type() == "HEARTBEAT":
+                kind = msg.get_type()
+                self.vehicle_types[kind] = self.vehicle_types.get(kind, 0) + 1
+                if kind == "HEARTBEAT":
                     self.vehicle_system[addr] = msg.get_srcSystem()
+                elif kind == "COMMAND_ACK":
+                    self.vehicle_said.append((now, f"ACK {msg.command} result {msg.result}"))
+                elif kind == "STATUSTEXT":
+                    self.vehicle_said.append((now, f"TEXT {msg.text!r}"))
         with contextlib.suppress(OSError):
             relay.sendto(data, ("127.0.0.1", self.bridge_port))
 
@@ -739,8 +747,16 @@ class Bridge:
         except WaitTimeout as exc:
             raise WaitTimeout(f"{exc}; bridge output:\n{self.tail()}") from None
 
-    def tail(self, lines: int = 40) -> str:
-        out = [line for _, line in list(self.lines)][-lines:]
+    def tail(self, status_lines: int = 12) -> str:
+        """Every event line with its time since the bridge started, the last status lines."""
+        lines = list(self.lines)
+        status = [i for i, (_, line) in enumerate(lines) if line.startswith("[")]
+        keep = set(status[-status_lines:])
+        out = [
+            f"{t - self.t_started:7.2f} {line}"
+            for i, (t, line) in enumerate(lines)
+            if not line.startswith("[") or i in keep
+        ]
         err = self.errors[-10:]
         return "\n".join(out) + ("\n[stderr]\n" + "\n".join(err) if err else "")
 
@@ -777,7 +793,11 @@ def running(*bridges: Bridge, tap: Tap | None = None) -> Iterator[None]:
         for bridge in bridges:
             parts.append(f"--- bridge {' '.join(bridge.args)}\n{bridge.tail()}")
         if tap is not None:
-            recent = [f"{s.t:.2f} {s.msg}" for s in tap.sent[-5:]]
+            t0 = bridges[0].t_started if bridges else 0.0
+            said = [f"{t - t0:7.2f} {text}" for t, text in tap.vehicle_said[-20:]]
+            parts.append("--- the vehicle said to the bridge\n" + "\n".join(said))
+            parts.append(f"--- message kinds from the vehicle: {tap.vehicle_types}")
+            recent = [f"{s.t - t0:7.2f} {s.msg}" for s in tap.sent[-3:]]
             parts.append("--- last sent\n" + "\n".join(recent))
         raise AssertionError("\n".join(parts)) from None
     finally:

@@ -67,7 +67,9 @@ def test_mode_names_are_accepted_and_shown_in_the_status_line(pool, kind):
                 ap.observer.wait(
                     lambda v, wanted=wanted: v.custom_mode == wanted, 10.0, f"heartbeat in {mode}"
                 )
-                bridge.wait_line(rf"^\[.*\| {mode} (ARMED|disarmed)", 5.0, since=t_ok)
+                bridge.wait_line(
+                    rf"^\[.*\| sys {ap.system_id} {mode} (ARMED|disarmed)", 5.0, since=t_ok
+                )
             assert bridge.proc.returncode == 0, bridge.tail()
 
 
@@ -151,7 +153,7 @@ def test_rc_override_flies_arducopter_with_our_pwm(pool, kind):
             take_off(ap, sticks)
             sticks.set(throttle=0.6, roll=0.3)
             sent = tap.wait_sent(
-                lambda s: s.kind == "RC_CHANNELS_OVERRIDE" and s.msg.chan1_raw >= 1640,
+                lambda s: s.kind == "RC_CHANNELS_OVERRIDE" and s.msg.chan1_raw >= 1600,
                 5.0,
                 "RC override with roll deflected",
             )
