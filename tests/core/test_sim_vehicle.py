@@ -50,8 +50,18 @@ def fly(model: SimVehicleModel, seconds: float, **sticks: float) -> None:
         model.step(0.02)
 
 
+def ready(model: SimVehicleModel) -> SimVehicleModel:
+    """Neutral sticks streaming until the model's own pre-arm bit says ready (its start-up
+    checks take `checks_s` of model time), as a GCS waits for it."""
+    for _ in range(1000):
+        if model.prearm_ok():
+            return model
+        fly(model, 0.02, throttle=0.0)
+    raise AssertionError(f"not ready after {model.t:.1f} s of model time")
+
+
 def airborne(altitude: float = 3.0) -> SimVehicleModel:
-    model = SimVehicleModel()
+    model = ready(SimVehicleModel())
     assert model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
     while model.pos[2] > -altitude:
         fly(model, 0.1, throttle=0.75)
@@ -71,8 +81,8 @@ def test_sits_on_the_ground_and_never_falls_through():
 
 
 def test_climbs_with_throttle_above_hover():
-    model = SimVehicleModel()
-    model.arm()
+    model = ready(SimVehicleModel())
+    assert model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
     fly(model, 2.0, throttle=0.7)
     s = model.snapshot()
     assert s.altitude > 2.0 and s.vd < -0.5 and not s.landed
@@ -132,11 +142,64 @@ def test_manual_control_loss_lands_then_disarms():
     assert any("disarmed" in t.lower() for _sev, t in model.pop_messages())
 
 
-def test_arming_rules_and_forced_disarm_in_the_air():
-    model = SimVehicleModel()
+def test_arming_waits_for_the_checks_and_for_manual_control_as_px4_does():
+    model = SimVehicleModel(SimParams(checks_s=2.0, manual_arm_s=0.05))
+    # Start-up checks not done: "try again later", in PX4's words; the pre-arm bit is off.
+    result, text = model.arm()
+    assert result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert text == "Arming denied: Resolve system health failures first"
+    assert model.arm_refusal == "checks" and not model.prearm_ok()
+    for _ in range(100):  # 2 s of model time, nobody flying it
+        model.step(0.02)
+    assert model.checks_passed
+    # STABILIZED without manual control: still not ready, and an arm in the same instant as
+    # the first MANUAL_CONTROL is refused.
+    assert not model.prearm_ok()
+    model.set_pilot_input(0, 0, 0, 0)
+    assert model.prearm_ok()  # the bit follows the input at once; the arm wants a moment more
+    assert model.arm()[0] == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert model.arm_refusal == "manual_control"
+    fly(model, 0.06, throttle=0.0)
     model.set_pilot_input(0, 0, 0.4, 0)
     result, text = model.arm()
-    assert result == mavlink.MAV_RESULT_DENIED and text == "Arming denied: throttle not at zero"
+    assert result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert text == "Arming denied: high throttle"
+    model.set_pilot_input(0, 0, 0.0, 0)
+    assert model.arm() == (mavlink.MAV_RESULT_ACCEPTED, "Armed by external command")
+    assert model.arm_refusal == ""
+
+
+def test_manual_control_lost_clears_the_prearm_bit_and_posctl_then_needs_it_too():
+    model = ready(SimVehicleModel(SimParams(start_mode=POSCTL, checks_s=1.0)))
+    for _ in range(60):  # 1.2 s without input (COM_RC_LOSS_T 1 s)
+        model.step(0.02)
+    assert not model.prearm_ok()
+    assert model.arm()[0] == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    fly(model, 0.1, throttle=0.0)
+    assert model.prearm_ok() and model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_posctl_arms_without_manual_control_ever_seen_as_px4_at_start():
+    model = SimVehicleModel(SimParams(start_mode=POSCTL, checks_s=1.0))
+    for _ in range(60):
+        model.step(0.02)
+    assert model.prearm_ok() and model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_without_the_manual_control_rule_only_the_checks_count():
+    model = SimVehicleModel(SimParams(checks_s=0.5, arm_needs_manual_control=False))
+    assert model.arm()[0] == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    for _ in range(30):
+        model.step(0.02)
+    assert model.prearm_ok() and model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_arming_rules_and_forced_disarm_in_the_air():
+    model = ready(SimVehicleModel())
+    model.set_pilot_input(0, 0, 0.4, 0)
+    result, text = model.arm()
+    assert result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert text == "Arming denied: high throttle"
     model.set_pilot_input(0, 0, 0.0, 0)
     assert model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
     fly(model, 2.0, throttle=0.7)
@@ -159,8 +222,8 @@ def test_unknown_mode_is_refused_with_the_choices():
 
 def test_deterministic_for_the_same_inputs():
     def run() -> tuple:
-        model = SimVehicleModel(SimParams(mass_kg=1.2))
-        model.arm()
+        model = ready(SimVehicleModel(SimParams(mass_kg=1.2)))
+        assert model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
         for i in range(400):
             model.set_pilot_input(math.sin(i / 30), math.cos(i / 20) * 0.5, 0.65, 0.2)
             model.step(0.004 if i % 3 else 0.01)
@@ -191,7 +254,8 @@ def test_takeoff_climbs_to_the_takeoff_altitude_then_holds():
     model = SimVehicleModel()
     result, text = model.takeoff(3.0)
     assert result == mavlink.MAV_RESULT_DENIED and "not armed" in text
-    model.arm()
+    ready(model)
+    assert model.arm()[0] == mavlink.MAV_RESULT_ACCEPTED
     assert model.takeoff(3.0)[0] == mavlink.MAV_RESULT_ACCEPTED and model.mode == TAKEOFF
     for _ in range(1000):  # no pilot input needed: an automatic mode
         model.step(0.02)
@@ -427,7 +491,58 @@ def ack_for(gcs: RawGcs, cmd: int, seconds: float = 3.0):
     return acks[-1], found
 
 
+def prearm_bit(msg) -> bool:
+    return bool(
+        msg.get_type() == "SYS_STATUS"
+        and msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    )
+
+
+def wait_until_ready(gcs: RawGcs, seconds: float = 15.0) -> None:
+    """Neutral MANUAL_CONTROL at ~20 Hz until the vehicle's SYS_STATUS pre-arm bit is set."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        gcs.send(gcs.mav.manual_control_encode(1, 0, 0, 0, 0, 0))
+        if any(prearm_bit(m) for m in gcs.collect(0.05, until=prearm_bit)):
+            gcs.send(gcs.mav.manual_control_encode(1, 0, 0, 0, 0, 0))
+            return
+    raise AssertionError(f"no SYS_STATUS with the pre-arm bit within {seconds:g} s")
+
+
+def test_an_early_arm_is_refused_until_the_prearm_bit_as_px4_does(sim, gcs):
+    command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    ack, found = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert ack.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED and not sim.state().armed
+    texts = b"".join(m.text.encode() for m in of_type(found, "STATUSTEXT"))
+    assert b"Arming denied: Resolve system health failures first" in texts
+    early = [m for m in of_type(found, "SYS_STATUS")]
+    assert all(not prearm_bit(m) for m in early)
+    wait_until_ready(gcs)
+    command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    ack, _ = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and sim.state().armed
+
+
+def test_ardupilot_refuses_an_early_arm_in_its_words_and_needs_no_manual_control():
+    vehicle = SimVehicle("udpin:127.0.0.1:0", autopilot="ardupilot").start()
+    gcs = RawGcs(vehicle.address[1])
+    try:
+        command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        ack, found = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+        assert ack.result == mavlink.MAV_RESULT_FAILED
+        assert "Arm: Accels inconsistent" in [m.text for m in of_type(found, "STATUSTEXT")]
+        found = gcs.collect(15.0, until=prearm_bit)  # no MANUAL_CONTROL at all
+        assert any(prearm_bit(m) for m in found)
+        command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        ack, _ = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and vehicle.state().armed
+    finally:
+        gcs.close()
+        vehicle.stop()
+
+
 def test_nan_in_unused_params_is_unused_and_arm_disarm_are_acked(sim, gcs):
+    wait_until_ready(gcs)
     command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     ack, _ = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED and sim.state().armed
@@ -485,8 +600,10 @@ def test_takeoff_and_land_commands_then_disarmed_by_landing():
         command(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)
         ack, _ = ack_for(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)
         assert ack.result == mavlink.MAV_RESULT_DENIED  # disarmed: PX4 will not take off
+        wait_until_ready(gcs)
         command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+        ack, _ = ack_for(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         command(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)  # all NaN: MIS_TAKEOFF_ALT (2.5 m)
         ack, _ = ack_for(gcs, mavlink.MAV_CMD_NAV_TAKEOFF)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
@@ -669,7 +786,11 @@ def test_speaks_as_ardupilot_when_asked():
 def test_an_arm_or_disarm_is_in_a_heartbeat_at_once_not_at_the_next_1_hz_one(sim, gcs):
     """The cockpit's ARMED label reads the heartbeat: a change of armed state must not wait up
     to a second for the next periodic one (the heartbeat period stays 1 s otherwise)."""
+    wait_until_ready(gcs)
     gcs.collect(1.2, until=lambda m: m.get_type() == "HEARTBEAT")  # just after a periodic one
+    for _ in range(3):  # still flying it: manual control fresh and streaming (PX4's arm rule)
+        gcs.send(gcs.mav.manual_control_encode(1, 0, 0, 0, 0, 0))
+        gcs.collect(0.04)
     for arm, flag in ((1, True), (0, False)):
         command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, arm)
         t0 = time.monotonic()

@@ -13,7 +13,18 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from app.core.sim.model import ALTCTL, LAND, LOITER, POSCTL, STABILIZED, TAKEOFF
+from app.core.sim.model import (
+    ALTCTL,
+    ARM_REFUSED_CHECKS,
+    ARM_REFUSED_MODE,
+    ARM_REFUSED_THROTTLE,
+    ARM_REFUSED_THROTTLE_CENTRE,
+    LAND,
+    LOITER,
+    POSCTL,
+    STABILIZED,
+    TAKEOFF,
+)
 
 PX4 = "px4"
 ARDUPILOT = "ardupilot"
@@ -109,6 +120,15 @@ _PX4_LABELS = {
 _AP_BY_NUMBER = {0: STABILIZED, 2: ALTCTL, 4: LOITER, 5: POSCTL, 9: LAND, 16: POSCTL}
 _AP_NUMBER = {STABILIZED: 0, ALTCTL: 2, POSCTL: 5, TAKEOFF: 4, LOITER: 4, LAND: 9}
 _AP_NAMES = {0: "STABILIZE", 2: "ALT_HOLD", 4: "GUIDED", 5: "LOITER", 9: "LAND", 16: "POSHOLD"}
+# ArduCopter's answers to a refused arm, as its SITL gives them (COMMAND_ACK FAILED, then the
+# STATUSTEXT): before its checks pass "Arm: Accels inconsistent" (measured 6 s after start),
+# throttle up "Arm: Throttle too high". It needs no MANUAL_CONTROL to arm (it has its own RC).
+_AP_ARM_REFUSALS = {
+    ARM_REFUSED_MODE: "Arm: Mode not armable",
+    ARM_REFUSED_CHECKS: "Arm: Accels inconsistent",
+    ARM_REFUSED_THROTTLE: "Arm: Throttle too high",
+    ARM_REFUSED_THROTTLE_CENTRE: "Arm: Throttle too high",
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,6 +149,18 @@ class Autopilot:
     def pilot_from_gcs_only(self) -> bool:
         """ArduPilot takes pilot input only from MAV_GCS_SYSID; PX4 checks only the target."""
         return self.name == ARDUPILOT
+
+    @property
+    def arm_needs_manual_control(self) -> bool:
+        """PX4 arms in a stick mode only with manual control arriving; ArduCopter has its RC."""
+        return self.name == PX4
+
+    def arm_refusal(self, reason: str, result: int, text: str) -> tuple[int, str]:
+        """(MAV_RESULT, STATUSTEXT) for an arm the model refused (`reason` ARM_REFUSED_*,
+        `result` / `text` the model's PX4 answer): PX4's as they are, ArduPilot's its own."""
+        if self.name == PX4 or reason not in _AP_ARM_REFUSALS:
+            return result, text
+        return mav2.MAV_RESULT_FAILED, _AP_ARM_REFUSALS[reason]
 
     @property
     def takeoff_needs_hold_mode(self) -> bool:

@@ -5,8 +5,10 @@ Rigid body with mass, thrust from throttle, quadratic drag, an attitude controll
 limit, yaw rate from the yaw stick, gravity and ground contact. Modes, named as PX4 names them
 (the MAVLink endpoint translates for ArduPilot): STABILIZED (manual throttle), ALTCTL (altitude
 hold), POSCTL (altitude and position hold, sticks command velocity), TAKEOFF (climb to the
-takeoff altitude, then LOITER), LOITER (hold here) and LAND. Arming rules, a manual-control-loss
-failsafe, and "Disarmed by landing" as PX4 does it.
+takeoff altitude, then LOITER), LOITER (hold here) and LAND. Arming rules as the real PX4 has
+them (start-up checks that pass after `checks_s`, manual control streaming before an arm in a
+stick mode, throttle down), a manual-control-loss failsafe, and "Disarmed by landing" as PX4
+does it.
 
 It must never: do I/O, read a clock, or import anything but the standard library and pymavlink's
 constants (MAV_RESULT values).
@@ -27,6 +29,18 @@ LOITER = "LOITER"
 LAND = "LAND"
 SIM_MODES = (STABILIZED, ALTCTL, POSCTL, TAKEOFF, LOITER, LAND)
 MANUAL_MODES = frozenset({STABILIZED, ALTCTL, POSCTL})  # flown by the sticks
+# PX4 needs manual control to arm in these at once; in POSCTL only after it has had some and
+# lost it (measured on PX4 SITL, docs/sitl.md).
+_ALWAYS_NEED_MANUAL = frozenset({STABILIZED, ALTCTL})
+_STREAM_GAP_S = 0.5  # a longer pause in pilot input starts a new stream
+# Why the last arm was refused (`SimVehicleModel.arm_refusal`); the endpoint words it in the
+# autopilot's dialect.
+ARM_REFUSED_MODE = "mode"
+ARM_REFUSED_CHECKS = "checks"
+ARM_REFUSED_MANUAL_CONTROL = "manual_control"
+ARM_REFUSED_THROTTLE = "throttle"
+ARM_REFUSED_THROTTLE_CENTRE = "throttle_centre"
+PX4_HEALTH_FAILURES = "Arming denied: Resolve system health failures first"
 _ALIASES = {"AUTO.LAND": LAND, "AUTO.TAKEOFF": TAKEOFF, "AUTO.LOITER": LOITER}
 GRAVITY = 9.80665
 _MAX_SUBSTEP_S = 0.004
@@ -49,6 +63,14 @@ class SimParams:
     takeoff_alt_m: float = 2.5  # MIS_TAKEOFF_ALT
     takeoff_speed: float = 1.5  # MPC_TKO_SPEED
     arm_throttle_max: float = 0.05
+    # Start-up checks (PX4: the heading estimate; ArduPilot: IMUs, EKF, GPS) pass this long after
+    # start: until then an arm is refused and SYS_STATUS's pre-arm bit is off. Real SITL: PX4
+    # 4.6-7.4 s, ArduCopter 20-25 s; short here so the app's first start stays quick.
+    checks_s: float = 1.5
+    # PX4: in a stick mode an arm needs manual control arriving for a moment first (an arm in
+    # the same instant as the first MANUAL_CONTROL is refused, 50-100 ms later it is taken).
+    manual_arm_s: float = 0.05
+    arm_needs_manual_control: bool = True  # PX4 yes; ArduCopter has its own RC input: no
     rc_loss_s: float = 1.0  # COM_RC_LOSS_T
     disarm_after_land_s: float = 2.0  # COM_DISARM_LAND
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT
@@ -86,6 +108,7 @@ class SimState:
     accel_body: tuple[float, float, float]
     battery_v: float
     battery_pct: int
+    prearm_ok: bool = False  # SYS_STATUS's pre-arm health bit (`SimVehicleModel.prearm_ok`)
 
     @property
     def altitude(self) -> float:
@@ -132,6 +155,9 @@ class SimVehicleModel:
         self.thrust = 0.0
         self.accel_body = (0.0, 0.0, -GRAVITY)
         self.pilot = PilotInput()
+        self.arm_refusal = ""  # ARM_REFUSED_* of the last refused arm, "" after an accepted one
+        self._stream_since: float | None = None  # model time the current pilot input began
+        self._had_manual_control = False
         self.energy_used = 0.0  # fraction of the battery
         self._landed_for = 0.0
         self._has_flown = False
@@ -142,6 +168,10 @@ class SimVehicleModel:
     # ------------------------------------------------------------------ inputs
     def set_pilot_input(self, pitch: float, roll: float, throttle: float, yaw: float) -> None:
         """Sticks: pitch, roll, yaw in [-1, 1] (forward, right, clockwise), throttle in 0..1."""
+        last = self.pilot.t_s
+        if last is None or self.t - last > _STREAM_GAP_S:
+            self._stream_since = self.t
+        self._had_manual_control = True
         self.pilot = PilotInput(
             _clamp(pitch, -1, 1),
             _clamp(roll, -1, 1),
@@ -154,23 +184,83 @@ class SimVehicleModel:
     def max_thrust(self) -> float:
         return self.p.mass_kg * GRAVITY / self.p.hover_throttle
 
+    # ------------------------------------------------------------------ readiness
+    @property
+    def checks_passed(self) -> bool:
+        """The start-up checks are done (`checks_s` of model time)."""
+        return self.t >= self.p.checks_s
+
+    def _manual_control_fresh(self) -> bool:
+        last = self.pilot.t_s
+        return last is not None and self.t - last <= self.p.rc_loss_s
+
+    def _needs_manual_control(self) -> bool:
+        if not self.p.arm_needs_manual_control or self.mode not in MANUAL_MODES:
+            return False
+        return self.mode in _ALWAYS_NEED_MANUAL or self._had_manual_control
+
+    def prearm_ok(self) -> bool:
+        """What SYS_STATUS's pre-arm health bit says: checks passed, and in a stick mode that
+        needs it, manual control arriving (PX4 clears the bit about a second after it stops)."""
+        if not self.checks_passed:
+            return False
+        return not self._needs_manual_control() or self._manual_control_fresh()
+
     def arm(self, force: bool = False) -> tuple[int, str]:
-        """(MAV_RESULT, STATUSTEXT) for an arm request."""
+        """(MAV_RESULT, STATUSTEXT) for an arm request, in PX4's words; `arm_refusal` says why
+        a refused one was refused (the endpoint words it for ArduPilot)."""
         if self.armed:
             return mav2.MAV_RESULT_ACCEPTED, "Already armed"
         if not force:
-            if self.mode == LAND:
-                return mav2.MAV_RESULT_DENIED, "Arming denied: switch to STABILIZED or ALTCTL"
-            if self.mode == STABILIZED and self.pilot.throttle > self.p.arm_throttle_max:
-                return mav2.MAV_RESULT_DENIED, "Arming denied: throttle not at zero"
-            if self.mode in (ALTCTL, POSCTL) and self.pilot.throttle > 0.6:
-                return mav2.MAV_RESULT_DENIED, "Arming denied: throttle above centre"
+            refused = self._arm_refused()
+            if refused is not None:
+                self.arm_refusal = refused[0]
+                return refused[1], refused[2]
+        self.arm_refusal = ""
         self.armed = True
         self._landed_for = 0.0
         self._has_flown = False
         self._hold_down = self.pos[2]
         self._hold_ne = None
         return mav2.MAV_RESULT_ACCEPTED, "Armed by external command"
+
+    def _arm_refused(self) -> tuple[str, int, str] | None:
+        """(ARM_REFUSED_*, MAV_RESULT, PX4's words), or None when an arm may go ahead."""
+        if self.mode == LAND:
+            return (
+                ARM_REFUSED_MODE,
+                mav2.MAV_RESULT_DENIED,
+                "Arming denied: switch to STABILIZED or ALTCTL",
+            )
+        if not self.checks_passed:
+            return ARM_REFUSED_CHECKS, mav2.MAV_RESULT_TEMPORARILY_REJECTED, PX4_HEALTH_FAILURES
+        if self._needs_manual_control():
+            since = self._stream_since
+            streaming = (
+                self._manual_control_fresh()
+                and since is not None
+                and self.t - since >= self.p.manual_arm_s
+            )
+            if not streaming:
+                return (
+                    ARM_REFUSED_MANUAL_CONTROL,
+                    mav2.MAV_RESULT_TEMPORARILY_REJECTED,
+                    PX4_HEALTH_FAILURES,
+                )
+        if self.mode == STABILIZED and self.pilot.throttle > self.p.arm_throttle_max:
+            # PX4 SITL answers so (TEMPORARILY_REJECTED): "try again" once the throttle is down.
+            return (
+                ARM_REFUSED_THROTTLE,
+                mav2.MAV_RESULT_TEMPORARILY_REJECTED,
+                "Arming denied: high throttle",
+            )
+        if self.mode in (ALTCTL, POSCTL) and self.pilot.throttle > 0.6:
+            return (
+                ARM_REFUSED_THROTTLE_CENTRE,
+                mav2.MAV_RESULT_DENIED,
+                "Arming denied: throttle above centre",
+            )
+        return None
 
     def disarm(self, force: bool = False) -> tuple[int, str]:
         if not self.armed:
@@ -428,4 +518,5 @@ class SimVehicleModel:
             accel_body=self.accel_body,
             battery_v=p.battery_empty_v + (p.battery_full_v - p.battery_empty_v) * battery,
             battery_pct=round(battery * 100),
+            prearm_ok=self.prearm_ok(),
         )

@@ -163,6 +163,9 @@ class SimVehicle:
         self.gcs_system_id = gcs_system_id
         self.accept_any_gcs = accept_any_gcs
         self.autopilot: Autopilot = autopilot_named(autopilot)
+        params = params or SimParams()
+        if not self.autopilot.arm_needs_manual_control:
+            params = replace(params, arm_needs_manual_control=False)
         self.model = SimVehicleModel(params)
         self.counters = SimCounters()
         self._dt = 1.0 / physics_hz
@@ -496,6 +499,10 @@ class SimVehicle:
         with self._lock:
             if _param(p[0]) >= 0.5:
                 result, text = self.model.arm(force)
+                if self.model.arm_refusal:
+                    result, text = self.autopilot.arm_refusal(
+                        self.model.arm_refusal, result, text
+                    )
             else:
                 result, text = self.model.disarm(force)
         self._reply(msg, cmd, result, text)
@@ -710,13 +717,11 @@ class SimVehicle:
         if name == "HEARTBEAT":
             return self._heartbeat(s, mav)
         if name == "SYS_STATUS":
-            # Present, enabled and healthy, with the pre-arm bit set: MAVSDK's is_armable and
-            # health_all_ok read exactly these.
-            health = (
-                _SENSORS
-                if (s.armed or s.mode != LAND)
-                else _SENSORS & ~(mav2.MAV_SYS_STATUS_PREARM_CHECK)
-            )
+            # Present, enabled and healthy; the pre-arm bit only once the model's checks pass
+            # (and, in a stick mode, with manual control arriving), as PX4 reports it. MAVSDK's
+            # is_armable and health_all_ok read exactly these.
+            ready = s.armed or (s.mode != LAND and s.prearm_ok)
+            health = _SENSORS if ready else _SENSORS & ~(mav2.MAV_SYS_STATUS_PREARM_CHECK)
             current = round(s.thrust_n * 100) if s.armed else 50  # cA, rough
             return mav.sys_status_encode(
                 _SENSORS,
