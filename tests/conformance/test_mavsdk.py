@@ -77,8 +77,9 @@ async def fly(vehicle: SimVehicle, port: int) -> None:
         manual = ManualControlAsync(system)
 
         await first(telemetry.subscribe_health_all_ok(), bool, "health_all_ok")
-        health = await telemetry.health()
-        assert health.is_armable and health.is_global_position_ok and health.is_home_position_ok
+        # Armable once its start-up checks pass (SYS_STATUS's pre-arm bit), as PX4 reports it.
+        health = await first(telemetry.subscribe_health(), lambda h: h.is_armable, "is_armable")
+        assert health.is_global_position_ok and health.is_home_position_ok
 
         await action.arm()
         await first(telemetry.subscribe_armed(), bool, "armed")
@@ -127,7 +128,9 @@ async def fly(vehicle: SimVehicle, port: int) -> None:
 def test_mavsdk_discovers_arms_takes_off_flies_manual_control_lands_disarms():
     port = free_port()
     # A brisker landing and a longer COM_DISARM_LAND, so MAVSDK's own disarm is what ends it.
-    params = SimParams(land_speed=1.5, disarm_after_land_s=10.0)
+    # It starts in POSCTL, as PX4 does: armable without manual control until it has had some
+    # (in STABILIZED PX4 wants MANUAL_CONTROL arriving first, which MAVSDK does not send).
+    params = SimParams(land_speed=1.5, disarm_after_land_s=10.0, start_mode=POSCTL)
     vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", params=params).start()
     try:
         asyncio.run(asyncio.wait_for(fly(vehicle, port), 90.0))

@@ -144,12 +144,18 @@ def test_vehicle_found_and_heartbeats_both_ways(sim_link):
     assert link.stats().vehicle_system_id == 1
 
 
+def wait_ready(link) -> None:
+    """Until the vehicle's SYS_STATUS says ready (start-up checks, manual control arriving)."""
+    assert wait_for(lambda: link.vehicle().prearm_ok, 10.0), link.vehicle()
+
+
 def test_arm_refused_with_throttle_up_accepted_at_zero(sim_link):
     sim, link, _events = sim_link
     link.submit(frame(throttle=0.5))
     assert wait_for(lambda: sim.model.pilot.throttle > 0.4)
+    wait_ready(link)
     result = link.arm().wait(3)
-    assert not result.ok and result.text == "arming denied: throttle not at zero"
+    assert not result.ok and "high throttle" in result.text, result.text
     link.submit(frame(throttle=0.0, seq=2))
     assert wait_for(lambda: sim.model.pilot.throttle == 0.0)
     result = link.arm().wait(3)
@@ -160,6 +166,7 @@ def test_arm_refused_with_throttle_up_accepted_at_zero(sim_link):
 def test_force_disarm_in_the_air(sim_link):
     sim, link, _events = sim_link
     link.submit(frame())
+    wait_ready(link)
     assert link.arm().wait(3).ok
     seq = 0
     deadline = time.monotonic() + 5

@@ -735,9 +735,12 @@ def test_streams_mavsdk_and_qgc_wait_for(sim, gcs):
     for bits in (
         status.onboard_control_sensors_present,
         status.onboard_control_sensors_enabled,
-        status.onboard_control_sensors_health,
     ):
         assert bits & wanted == wanted
+    # Healthy but for the pre-arm check: STABILIZED without manual control is not ready (PX4).
+    prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert status.onboard_control_sensors_health & wanted == wanted & ~prearm
+    wait_until_ready(gcs)  # with manual control arriving, the bit is set
     landed = of_type(messages, "EXTENDED_SYS_STATE")[-1].landed_state
     assert landed == mavlink.MAV_LANDED_STATE_ON_GROUND
     assert of_type(messages, "GPS_RAW_INT")[-1].fix_type == mavlink.GPS_FIX_TYPE_3D_FIX

@@ -321,7 +321,9 @@ def test_every_value_carries_when_it_was_heard_and_goes_stale():
         now = time.monotonic_ns()
         for name in ("armed", "mode", "roll", "alt_m", "climb", "battery_voltage"):
             assert v.heard_ns(name) > 0 and v.fresh(name, now), name
-        assert v.prearm_ok is True  # the built-in vehicle reports ready in SYS_STATUS
+        # The built-in vehicle reports its readiness in SYS_STATUS: not yet, nobody flies it
+        # (STABILIZED without manual control, as PX4).
+        assert v.prearm_ok is False
         later = now + 2_000_000_000
         assert not v.fresh("alt_m", later) and v.fresh("armed", later)  # 1.5 s vs 3.5 s
         assert v.age_s("alt_m", later) >= 2.0

@@ -8,6 +8,7 @@ running autopilot serves the next test whenever it was left landed, disarmed and
 from __future__ import annotations
 
 import signal
+import subprocess
 import time
 
 import pytest
@@ -40,6 +41,7 @@ BTN_BASE = 0x126  # the Logitech profile's engage button
 LINK_LOST_STREAMING_S = 1.5
 LINK_LOST_HEARTBEAT_ONLY_S = 3.5
 LINK_LOST_MARGIN_S = 0.75  # the bridge's 50 ms main loop and a loaded machine
+TELEMETRY = {"ATTITUDE", "SYS_STATUS", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "VFR_HUD"}
 
 
 def stick_bridge(tap, *extra: str) -> tuple[Bridge, StickStream]:
@@ -85,12 +87,19 @@ def test_an_unknown_mode_fails_before_connecting_and_lists_the_modes(tmp_path):
         "--mode",
         "SPORTY",
         "--connect-timeout",
-        "60",
+        "30",
     )
-    code = bridge.proc.wait(timeout=30)
+    try:
+        code = bridge.proc.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        code = None
     bridge.stop()
+    assert code is not None, (
+        "still running after 15 s, waiting for a vehicle: the mode name was not checked "
+        f"before connecting\n{bridge.output()}"
+    )
     assert code == 2, bridge.output()
-    assert time.monotonic() - started < 30  # did not wait for a vehicle
+    assert time.monotonic() - started < 15
     err = "\n".join(bridge.errors)
     assert "SPORTY" in err, bridge.output()
     for name in ("POSCTL", "ALTCTL", "LOITER", "ALT_HOLD"):
@@ -152,20 +161,28 @@ def test_rc_override_flies_arducopter_with_our_pwm(pool, kind):
         with running(bridge, tap=tap):
             take_off(ap, sticks)
             sticks.set(throttle=0.6, roll=0.3)
-            sent = tap.wait_sent(
+            sticks.wait_settled()
+            tap.wait_sent(
                 lambda s: s.kind == "RC_CHANNELS_OVERRIDE" and s.msg.chan1_raw >= 1600,
                 5.0,
                 "RC override with roll deflected",
             )
-            ours = (sent.msg.chan1_raw, sent.msg.chan2_raw, sent.msg.chan3_raw,
-                    sent.msg.chan4_raw)
+
+            def ours() -> tuple[int, ...]:  # the newest override on the wire (filters settle)
+                m = tap.messages("RC_CHANNELS_OVERRIDE")[-1].msg
+                return (m.chan1_raw, m.chan2_raw, m.chan3_raw, m.chan4_raw)
 
             def shows_ours(v):
                 return len(v.rc_channels) >= 4 and all(
-                    abs(a - b) <= 2 for a, b in zip(v.rc_channels[:4], ours, strict=True)
+                    abs(a - b) <= 2 for a, b in zip(v.rc_channels[:4], ours(), strict=True)
                 )
 
-            obs.wait(shows_ours, 5.0, f"RC_CHANNELS showing our PWM {ours}")
+            try:
+                obs.wait(shows_ours, 5.0, "RC_CHANNELS showing our PWM")
+            except AssertionError as exc:
+                rc = obs.snapshot().rc_channels[:4]
+                raise AssertionError(f"{exc}: ours {ours()}, the vehicle's {rc}") from None
+            assert ours()[0] >= 1600 and ours()[2] > 1500  # rolled right, climbing throttle
             assert not tap.messages("MANUAL_CONTROL")
             sticks.close()  # land failsafe: leaves it landed and disarmed for the next test
             obs.wait(lambda v: not v.armed, LANDED_S, "landed and disarmed by itself")
@@ -234,19 +251,19 @@ def test_autopilot_killed_while_engaged_link_lost_in_time_restart_not_flown(pool
         with running(bridge, tap=tap):
             bridge.wait_line(r"-> ENGAGED", 30.0)
             tap.wait_sent(lambda s: s.kind == "MANUAL_CONTROL", 5.0, "sticks on the wire")
-            # How the vehicle talks to the bridge decides the documented link-loss time.
-            t0 = time.monotonic()
-            count0 = sum(tap.vehicle_messages.values())
-            wait_until(lambda: time.monotonic() - t0 >= 2.0, 3.0, "2 s of traffic counted")
-            rate = (sum(tap.vehicle_messages.values()) - count0) / (time.monotonic() - t0)
-            limit = LINK_LOST_STREAMING_S if rate > 3.0 else LINK_LOST_HEARTBEAT_ONLY_S
+            # What the vehicle sends the bridge decides the documented link-loss time:
+            # telemetry streams (PX4 always; ArduCopter only when asked) or heartbeats only.
+            wait_until(lambda: tap.vehicle_types.get("HEARTBEAT", 0) >= 2, 5.0, "2 heartbeats")
+            kinds = set(tap.vehicle_types)
+            streaming = bool(kinds & TELEMETRY)
+            limit = LINK_LOST_STREAMING_S if streaming else LINK_LOST_HEARTBEAT_ONLY_S
             sticks.set(roll=0.3, throttle=0.3)  # the pilot holds the sticks through it all
             ap.kill()
             t_last = tap.last_vehicle_time()
             t_lost, _ = bridge.wait_line(r"link_lost", limit + 5.0, since=t_last)
             assert t_lost - t_last <= limit + LINK_LOST_MARGIN_S, (
-                f"link lost {t_lost - t_last:.2f} s after the last message ({rate:.0f} msg/s: "
-                f"documented {limit} s)"
+                f"link lost {t_lost - t_last:.2f} s after the last message (documented {limit} s "
+                f"for a vehicle sending {sorted(kinds)})"
             )
             # Restarted: same instance, same system id.
             ap.start()
