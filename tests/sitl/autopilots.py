@@ -63,11 +63,11 @@ READY_S = 120.0  # ArduCopter: 15-30 s idle; more under load
 STOP_S = 5.0  # SIGTERM, then SIGKILL
 
 
-def sitl_missing_reason() -> str | None:
+def sitl_missing_reason(sitl_dir: Path = SITL_DIR) -> str | None:
     """Why the SITL tests cannot run here (None: they can)."""
     for script in ("run-px4", "run-arducopter"):
-        if not os.access(SITL_DIR / script, os.X_OK):
-            return f"no real autopilots: {SITL_DIR / script} is absent (see docs/sitl.md)"
+        if not os.access(sitl_dir / script, os.X_OK):
+            return f"no real autopilots: {sitl_dir / script} is absent (see docs/sitl.md)"
     return None
 
 
@@ -862,6 +862,11 @@ class StickStream:
         """End the stream (EOF at the reader) where the sticks are. Returns when it ended."""
         self._stop.set()
         self._thread.join(timeout=2)
+        with self._lock:
+            buttons, self._buttons = tuple(self._buttons), []
+        if buttons:  # pressed just before the end: they still go out
+            with contextlib.suppress(OSError, ValueError):
+                self._report(buttons)
         self.t_closed = time.monotonic()
         with contextlib.suppress(OSError, ValueError):
             self._sink.close()

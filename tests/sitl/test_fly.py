@@ -214,18 +214,23 @@ def test_estop_in_the_air_disarms_within_2_s_and_no_stick_follows(pool, kind):
 
 
 def test_started_one_second_after_the_autopilot_arms_once_ready_climbs_and_turns(pool, kind):
+    """PX4: `--source demo --engage --arm`, the issue's case. ArduCopter is ready only 20-40 s
+    after start, past the bridge's default 30 s arm bound (`--arm-timeout` gives it the time),
+    and the demo pilot closes the throttle only in its landing and idle phases: an arm there
+    leaves ArduCopter idling until it disarms itself (DISARM_DELAY 10 s) before the demo's
+    take-off. So ArduCopter's pilot is the stick stream: throttle closed until it is armed."""
     ap = pool.fresh(kind)
     obs = ap.observer
     with tapped(ap) as tap:
         # One second after the autopilot's start (its first heartbeat may come later).
         wait_until(lambda: time.monotonic() >= ap.t_started + 1.0, 2.0, "1 s after start")
-        bridge = Bridge("--source", "demo", "--mavlink", tap.url, "--engage", "--arm")
+        sticks = None
+        if kind == PX4:
+            bridge = Bridge("--source", "demo", "--mavlink", tap.url, "--engage", "--arm")
+        else:
+            bridge, sticks = stick_bridge(tap, "--engage", "--arm", "--arm-timeout", "150")
         with running(bridge, tap=tap):
-            # The demo pilot idles 5 s of every 60 s cycle: an ArduCopter that is ready only
-            # after ~25 s is armed in the next idle phase.
-            arm_timeout = 45.0 if kind == PX4 else 120.0
-            obs.wait(lambda v: v.armed, arm_timeout, f"{ap.label} armed by --arm")
-            t_armed = time.monotonic()
+            obs.wait(lambda v: v.armed, 45.0 if kind == PX4 else 150.0, f"{ap.label} armed")
             snap = obs.snapshot()
             heading0 = snap.heading_deg
             commands = tap.messages(("COMMAND_LONG", "COMMAND_INT"))
@@ -236,12 +241,16 @@ def test_started_one_second_after_the_autopilot_arms_once_ready_climbs_and_turns
             assert arms[0].t >= snap.t_prearm_ok - 1.0, (
                 f"arm sent {snap.t_prearm_ok - arms[0].t:.1f} s before the vehicle was ready"
             )
+            if sticks is not None:
+                sticks.set(throttle=0.8)
             obs.wait(lambda v: (v.alt_m or 0) > 3.0, CLIMB_S, "climbs above 3 m")
+            if sticks is not None:
+                sticks.set(throttle=0.45, yaw=0.6)
             obs.wait(
                 lambda v: abs(wrap_deg(v.heading_deg - heading0)) >= 10.0, 60.0, "turns >= 10°"
             )
-            armed_once = [c for c in obs.snapshot().armed_changes if c[1] and c[0] <= t_armed]
-            assert len(armed_once) == 1, obs.snapshot().armed_changes
+            armed = [t for t, is_armed in obs.snapshot().armed_changes if is_armed]
+            assert len(armed) == 1, obs.snapshot().armed_changes
 
 
 def test_autopilot_killed_while_engaged_link_lost_in_time_restart_not_flown(pool, kind):
