@@ -25,12 +25,14 @@ a deadline; nothing here sleeps for a fixed time to let something happen.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import io
 import math
 import os
 import re
 import select
+import shutil
 import signal
 import socket
 import subprocess
@@ -94,6 +96,7 @@ def px4_module_links() -> Path | None:
     with _px4_links_lock:
         if _px4_links_dir is None:
             links = Path(tempfile.mkdtemp(prefix="px4-module-links-"))
+            atexit.register(shutil.rmtree, links, ignore_errors=True)
             target = bin_dir / "px4"
             for entry in bin_dir.iterdir():
                 if entry.name.startswith("px4-") and entry.suffix != ".sh":
