@@ -230,12 +230,34 @@ def test_failsafe_land_centres_sticks_and_switches_to_land(kind):
     getattr(arbiter, f"device_{kind}")("pedals-1", "pedals")
     assert arbiter.state is SafetyState.FAILSAFE
     assert arbiter.reason == f"pedals {kind}: failsafe land"
-    assert ("set_mode", "LAND") in actions.calls
     sent = [f for name, f in actions.calls if name == "send_frame"]
     assert len(sent) == 1  # the link repeats it (keepalive) even if no more frames come
     assert (sent[0].roll, sent[0].pitch, sent[0].yaw, sent[0].throttle) == (0, 0, 0, 0.5)
     out = arbiter.filter(frame(roll=1.0, throttle=1.0, seq=8))
     assert out is not None and (out.roll, out.throttle, out.seq) == (0.0, 0.5, 8)
+    # The land mode once the centred sticks have streamed for land_mode_after_s (1 s): real
+    # PX4 takes a switch to AUTO.LAND followed by the sticks' step to centre for a takeover.
+    clock.advance(900)
+    arbiter.tick()
+    assert ("set_mode", "LAND") not in actions.calls
+    clock.advance(150)
+    arbiter.tick()
+    assert actions.calls.count(("set_mode", "LAND")) == 1
+    clock.advance(2000)
+    arbiter.tick()
+    assert actions.calls.count(("set_mode", "LAND")) == 1  # asked once
+
+
+def test_failsafe_land_mode_is_not_asked_after_the_operator_disengaged():
+    clock, actions = Clock(), Recorder()
+    arbiter = linked_arbiter(SafetyConfig(failsafe_action="land"), actions, clock=clock)
+    engage(arbiter, clock)
+    arbiter.filter(frame(roll=0.6, seq=7))
+    arbiter.device_lost("stick-1", "stick")
+    arbiter.disengage("operator")
+    clock.advance(1500)
+    arbiter.tick()
+    assert ("set_mode", "LAND") not in actions.calls
 
 
 def test_failsafe_land_without_send_frame_stops_rather_than_repeat_the_pilot():

@@ -117,6 +117,11 @@ class SafetyConfig:
     engage_timeout_s: float = 5.0
     land_mode: str = "LAND"
     land_throttle: float = 0.5
+    # Failsafe land: the centred frame goes out at once, the land mode is asked this much later.
+    # Real PX4 takes the step from deflected to centred sticks right after a switch to AUTO.LAND
+    # for the pilot taking over ("Pilot took over using sticks": back to POSCTL, hovering); with
+    # the sticks centred for 1 s first it stays in LAND (0.05 and 0.5 s were overridden).
+    land_mode_after_s: float = 1.0
     default_dead_zone: float = 0.0
     require_vehicle: bool = True
     auto_engage: bool = False
@@ -146,6 +151,7 @@ class SafetyConfig:
             "arm_retry_s",
             "arm_timeout_s",
             "status_wait_s",
+            "land_mode_after_s",
         ):
             value = getattr(self, name)
             if not value >= 0:
@@ -296,6 +302,7 @@ class SafetyArbiter:
         self.force_disarms_sent = 0
         # Failsafe, calibration, what to say next.
         self._failsafe_t_ns = 0
+        self._land_mode_due_ns: int | None = None  # failsafe land: when to ask the land mode
         self._after_failsafe = False
         self._calibration: dict[str, str] = {}
         self._self_disarm_note = ""
@@ -420,6 +427,7 @@ class SafetyArbiter:
             self._advance(now, effects)
             self._automation(now, effects)
             self._vehicle_watch(now, effects)
+            self._land_mode_watch(now, effects)
             self._start_stream(now, effects)
             self._arm_watch(now, effects)
             if self._mode_pending and now - self._mode_asked_ns > _MODE_ANSWER_WAIT_NS:
@@ -1210,12 +1218,15 @@ class SafetyArbiter:
         if actions is None:
             return
         if action == "land":
-            effects.calls.append(lambda: actions.set_mode(self.config.land_mode))
             send_frame = getattr(actions, "send_frame", None)
             if send_frame is not None and self._last_frame is not None:
                 frame = self._land_frame(self._last_frame, now)
                 effects.calls.append(lambda: send_frame(frame))
+                # The land mode once the centred sticks have streamed a moment (SafetyConfig).
+                self._land_mode_due_ns = now + int(self.config.land_mode_after_s * 1e9)
+                self._land_mode_watch(now, effects)
             else:  # nobody to send the centred frame: never repeat the pilot's last one
+                effects.calls.append(lambda: actions.set_mode(self.config.land_mode))
                 effects.calls.append(actions.stop_sending)
                 self._sweep_due = True
         elif action == "stop":
@@ -1223,6 +1234,17 @@ class SafetyArbiter:
         else:
             self._stop(effects)
             effects.calls.append(actions.force_disarm)
+
+    def _land_mode_watch(self, now: int, effects: _Effects) -> None:
+        due = self._land_mode_due_ns
+        if due is None:
+            return
+        if self._state is not SafetyState.FAILSAFE:
+            self._land_mode_due_ns = None  # disengaged or e-stopped meanwhile: not asked
+        elif now >= due and self._actions is not None:
+            self._land_mode_due_ns = None
+            actions, mode = self._actions, self.config.land_mode
+            effects.calls.append(lambda: actions.set_mode(mode))
 
     def _stop(self, effects: _Effects) -> None:
         if self._actions is not None:
