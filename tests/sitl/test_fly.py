@@ -214,21 +214,17 @@ def test_estop_in_the_air_disarms_within_2_s_and_no_stick_follows(pool, kind):
 
 
 def test_started_one_second_after_the_autopilot_arms_once_ready_climbs_and_turns(pool, kind):
-    """PX4: `--source demo --engage --arm`, the issue's case. ArduCopter is ready only 20-40 s
-    after start, past the bridge's default 30 s arm bound (`--arm-timeout` gives it the time),
-    and the demo pilot closes the throttle only in its landing and idle phases: an arm there
-    leaves ArduCopter idling until it disarms itself (DISARM_DELAY 10 s) before the demo's
-    take-off. So ArduCopter's pilot is the stick stream: throttle closed until it is armed."""
+    """`--source demo --engage --arm`, the issue's case, against both. The demo pilot holds the
+    throttle at zero until the vehicle says armed, then flies its circuit on the vehicle's own
+    telemetry. ArduCopter is ready only 20-40 s after start, past the bridge's default 30 s arm
+    bound, so it is given the time with `--arm-timeout`."""
     ap = pool.fresh(kind)
     obs = ap.observer
     with tapped(ap) as tap:
         # One second after the autopilot's start (its first heartbeat may come later).
         wait_until(lambda: time.monotonic() >= ap.t_started + 1.0, 2.0, "1 s after start")
-        sticks = None
-        if kind == PX4:
-            bridge = Bridge("--source", "demo", "--mavlink", tap.url, "--engage", "--arm")
-        else:
-            bridge, sticks = stick_bridge(tap, "--engage", "--arm", "--arm-timeout", "150")
+        extra = () if kind == PX4 else ("--arm-timeout", "150")
+        bridge = Bridge("--source", "demo", "--mavlink", tap.url, "--engage", "--arm", *extra)
         with running(bridge, tap=tap):
             obs.wait(lambda v: v.armed, 45.0 if kind == PX4 else 150.0, f"{ap.label} armed")
             snap = obs.snapshot()
@@ -241,11 +237,7 @@ def test_started_one_second_after_the_autopilot_arms_once_ready_climbs_and_turns
             assert arms[0].t >= snap.t_prearm_ok - 1.0, (
                 f"arm sent {snap.t_prearm_ok - arms[0].t:.1f} s before the vehicle was ready"
             )
-            if sticks is not None:
-                sticks.set(throttle=0.8)
             obs.wait(lambda v: (v.alt_m or 0) > 3.0, CLIMB_S, "climbs above 3 m")
-            if sticks is not None:
-                sticks.set(throttle=0.45, yaw=0.6)
             obs.wait(
                 lambda v: abs(wrap_deg(v.heading_deg - heading0)) >= 10.0, 60.0, "turns >= 10°"
             )
