@@ -72,9 +72,12 @@ class LinkPanel(QWidget):
         url = _UrlLabel()
         url.setObjectName("value")
         self.values["url"] = url
-        row = len(self.FIELDS)
-        grid.addWidget(caption, row, 0)
-        grid.addWidget(url, row + 1, 0, 1, 2)
+        # Beside its caption like the others (its own row cost the right column the height a
+        # 1440x900 window no longer has under the banner); elided, it never widens the column.
+        grid.addWidget(caption, len(self.FIELDS), 0)
+        url.setAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
+        grid.addWidget(url, len(self.FIELDS), 1)
+        grid.setColumnStretch(1, 1)  # the room beyond the captions goes to the values (the URL)
 
     def text_of(self, name: str) -> str:
         value = self.values[name]

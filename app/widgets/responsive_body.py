@@ -18,8 +18,10 @@ from PySide6.QtWidgets import QWidget
 
 MARGIN_PX = 16  # switch to wide only with this much room to spare beyond its minimum
 # Below this the three columns fit but are cramped (a 350-pixel plot, a scrolled tuning form):
-# 1440x900 and up get columns, 1366x768 and 1280x800 the tabs.
-WIDE_FROM = QSize(1380, 700)
+# 1440x900 and up get columns, 1366x768 and 1280x800 the tabs. The height is what a 1440x900
+# window leaves the body (675 px) under the fixed banner (state, two reason lines, the safety
+# row: 130 px), the menu and status bars and the demo notice; 700 kept 1440x900 compact.
+WIDE_FROM = QSize(1380, 640)
 
 
 class ResponsiveBody(QWidget):

@@ -62,7 +62,9 @@ from app.widgets.value_label import MessageLabel
 
 CURVE_SAMPLES = 201
 MARKER_RADIUS_PX = 6.0
-MESSAGE_LINES = 2  # the message area keeps this height, so a message never moves the form
+# The message area keeps this height, so a message never moves the form; three lines: under
+# the curve (its column 245 px at least) the armed answer takes three.
+MESSAGE_LINES = 3
 
 # The functions as the pilot knows them; the raw code follows in brackets: "Roll (ABS_X)".
 ROLE_LABELS = {
@@ -305,11 +307,14 @@ class TuningPanel(QWidget):
         # the reserved message lines cost the plot a little height, not the window.
         right = QVBoxLayout()
         right.addWidget(self.plot, 1)
+        # Apply / Discard (a staged change) on one row, Save under them: the three side by side
+        # made the curve's column 382 px wide at least, which took the form's share at
+        # 1920x1080 (the device box 164 px) and kept 1440x900 out of the three columns.
         actions = QHBoxLayout()
         actions.addWidget(self.apply_button)
         actions.addWidget(self.discard_button)
-        actions.addWidget(self.save_button)
         right.addLayout(actions)
+        right.addWidget(self.save_button)
         right.addWidget(self.message)
         # The form gets the larger share: half each cut a device's name in its box ("Motion
         # Cockpit Demo Stic") while the square curve had room to spare.

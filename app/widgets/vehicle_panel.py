@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import QSize, Qt, Signal
 from PySide6.QtWidgets import (
     QBoxLayout,
     QComboBox,
@@ -25,6 +25,8 @@ from PySide6.QtWidgets import (
     QLabel,
     QListWidget,
     QSizePolicy,
+    QStyle,
+    QStyleOptionComboBox,
     QVBoxLayout,
     QWidget,
 )
@@ -78,6 +80,39 @@ def age_text(age_s: float | None) -> str:
     return "never heard" if age_s is None else f"last heard {age_s:.0f} s ago"
 
 
+class _ChoiceBox(QComboBox):
+    """The vehicle choice: as wide as the entry shown (whole), not as its widest entry; the
+    list shows every entry whole. Sized to "system 1 · ardupilot fixed wing · disarmed
+    (flown)" it widened the right column past what a 1440x900 window has."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)
+        self.setMinimumContentsLength(1)
+        self.currentIndexChanged.connect(self.updateGeometry)
+
+    def _for_text(self, text: str) -> QSize:
+        option = QStyleOptionComboBox()
+        self.initStyleOption(option)
+        metrics = self.fontMetrics()
+        contents = QSize(metrics.horizontalAdvance(text) + 4, metrics.height())
+        return self.style().sizeFromContents(
+            QStyle.ContentsType.CT_ComboBox, option, contents, self
+        )
+
+    def sizeHint(self) -> QSize:
+        return self._for_text(self.currentText()).expandedTo(super().sizeHint())
+
+    def minimumSizeHint(self) -> QSize:
+        return self._for_text(self.currentText()).expandedTo(super().minimumSizeHint())
+
+    def showPopup(self) -> None:
+        view = self.view()
+        widest = view.sizeHintForColumn(0) if self.count() else 0
+        view.setMinimumWidth(widest + view.verticalScrollBar().sizeHint().width())
+        super().showPopup()
+
+
 class VehiclePanel(QWidget):
     FIELDS = ("heading", "altitude", "speed", "climb", "mode", "armed", "link", "battery")
     vehicle_chosen = Signal(object)  # int system id, or None for the first autopilot heard
@@ -87,13 +122,12 @@ class VehiclePanel(QWidget):
         self.identity = QLabel("no vehicle heard")
         self.identity.setObjectName("vehicleIdentity")
         self.identity.setToolTip("The vehicle flown: its system id, autopilot and type")
-        self.choice = QComboBox()
+        self.choice = _ChoiceBox()
         self.choice.setObjectName("vehicleChoice")
         self.choice.setToolTip(
             "Every vehicle heard on the link (system id, autopilot, type, armed). Picking one "
             "flies that one (refused while engaged); the others are shown, never flown."
         )
-        self.choice.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToContents)
         self.choice.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Fixed)
         self.choice.addItem(AUTOMATIC, None)
         self.choice.activated.connect(self._chosen)
@@ -103,40 +137,41 @@ class VehiclePanel(QWidget):
         self._stale_key: tuple = ()
         self.horizon = AttitudeIndicator()
         self.values: dict[str, ValueLabel] = {}
+        self._captions: dict[str, QLabel] = {}
         grid = QGridLayout()
         grid.setHorizontalSpacing(10)
         grid.setVerticalSpacing(2)
-        for i, name in enumerate(self.FIELDS):
+        for name in self.FIELDS:
             caption = QLabel(name.upper())
             caption.setObjectName("caption")
             value = ValueLabel("—")  # changes at 60 Hz without a layout pass
             value.setObjectName("bigValue")
             self.values[name] = value
-            # The value right under its caption (not across the column: compact layouts left
-            # them far apart), and the rows packed at the top.
-            grid.addWidget(caption, (i // 2) * 2, i % 2)
-            grid.addWidget(value, (i // 2) * 2 + 1, i % 2, alignment=Qt.AlignmentFlag.AlignLeft)
+            self._captions[name] = caption
         # Compact layouts keep the Link panel behind a tab: the latency is shown here then.
-        row = len(self.FIELDS)
         self.latency_caption = QLabel("LATENCY P50 / P99")
         self.latency_caption.setObjectName("caption")
         latency = ValueLabel("—")
         latency.setObjectName("bigValue")
         self.values["latency"] = latency
-        grid.addWidget(self.latency_caption, row, 0, 1, 2)
-        grid.addWidget(latency, row + 1, 0, 1, 2, alignment=Qt.AlignmentFlag.AlignLeft)
-        grid.setRowStretch(row + 2, 1)
+        self._captions["latency"] = self.latency_caption
+        self._grid = grid
+        self._columns = 0
+        self._place_values(2)
         self._show_latency(False)
         self.statustext = QListWidget()
         self.statustext.setObjectName("statustext")
         self.statustext.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         self.statustext.setMaximumHeight(110)
+        # At least two lines (the newest first), not the list's stock 76 px: with the vehicle
+        # choice and the stale line the wide column no longer fitted under a 1440x900 banner.
+        lines = 2 * self.statustext.fontMetrics().lineSpacing()
+        self.statustext.setMinimumHeight(lines + 2 * self.statustext.frameWidth() + 8)
         # The vehicle's words: escaped (app.core.text.printable), at most 20 new lines a
         # second, the rest counted ("312 more messages"); newest first.
         self._text_budget = LineBudget()
         self._last_seen: StatusText | None = None
         self._shown: deque[str] = deque(maxlen=STATUSTEXT_LINES)
-        self._grid = grid
         # Wide: horizon over the numbers. Compact (a short screen): horizon beside them.
         self._top = QBoxLayout(QBoxLayout.Direction.TopToBottom)
         self._top.setContentsMargins(0, 0, 0, 0)
@@ -153,6 +188,31 @@ class VehiclePanel(QWidget):
         layout.addWidget(self.stale_label)
         layout.addWidget(self.statustext, 1)
 
+    def _place_values(self, columns: int) -> None:
+        """Each value right under its caption (not across the column: compact layouts left
+        them far apart), `columns` pairs a row, the latency on a row of its own under them, the
+        rows packed at the top. Wide: two columns (four rows, the latency hidden); compact:
+        three (three rows and the latency), so the numbers beside the horizon fit the height
+        a 1024x600 screen leaves them."""
+        if columns == self._columns:
+            return
+        self._columns = columns
+        grid = self._grid
+        names = (*self.FIELDS, "latency")
+        for name in names:
+            grid.removeWidget(self._captions[name])
+            grid.removeWidget(self.values[name])
+        left = Qt.AlignmentFlag.AlignLeft
+        for i, name in enumerate(self.FIELDS):
+            row, column = (i // columns) * 2, i % columns
+            grid.addWidget(self._captions[name], row, column)
+            grid.addWidget(self.values[name], row + 1, column, alignment=left)
+        row = ((len(self.FIELDS) - 1) // columns + 1) * 2
+        grid.addWidget(self.latency_caption, row, 0, 1, columns)
+        grid.addWidget(self.values["latency"], row + 1, 0, 1, columns, alignment=left)
+        for r in range(max(grid.rowCount(), row + 3)):
+            grid.setRowStretch(r, 1 if r == row + 2 else 0)
+
     def _show_latency(self, shown: bool) -> None:
         self.latency_caption.setVisible(shown)
         self.values["latency"].setVisible(shown)
@@ -168,6 +228,7 @@ class VehiclePanel(QWidget):
         """Horizon beside the numbers (compact) or above them (wide); the latency shown here
         only in compact (wide: the Link panel beside it shows it)."""
         self._show_latency(compact)
+        self._place_values(3 if compact else 2)
         direction = (
             QBoxLayout.Direction.LeftToRight if compact else QBoxLayout.Direction.TopToBottom
         )
