@@ -23,6 +23,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.core import xdg
+from app.core.types import SafetyState
 from app.widgets.control_bar import ControlBar
 from app.widgets.shortcuts_dialog import ShortcutsDialog
 from app.widgets.theme import STYLE_SHEET_FILE
@@ -371,7 +372,13 @@ def test_compact_layout_shows_the_latency_beside_the_vehicle(demo_window, qtbot)
     qtbot.waitUntil(w.is_compact, timeout=5000)
     assert w.select_tab("Vehicle")
     qtbot.waitUntil(lambda: w.core.snapshot().control.engage_allowed, timeout=10000)
-    w.engage()  # engaged, the sticks' noise goes out: the link measures its latency
+    w.engage()
+    # The demo pilot rests (sticks centred, throttle closed: nothing changes, nothing is sent
+    # but the first frame) until the vehicle is armed; armed, it flies and the link measures
+    # each frame's latency.
+    qtbot.waitUntil(lambda: w.core.snapshot().safety_state is SafetyState.ENGAGED, timeout=5000)
+    assert w.core.arm().ok
+    qtbot.waitUntil(lambda: w.core.snapshot().vehicle.armed, timeout=10000)
     latency = w.vehicle.values["latency"]
     qtbot.waitUntil(lambda: w.vehicle.text_of("latency").endswith(" ms"), timeout=10000)
     assert latency.isVisible() and not w.link.isVisible()  # the Link tab is not the one shown
