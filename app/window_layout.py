@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from PySide6.QtCore import QSize, Qt
+from PySide6.QtCore import QEvent, QObject, QSize, Qt
 from PySide6.QtWidgets import (
     QFrame,
     QGroupBox,
@@ -45,6 +45,13 @@ class VerticalScroll(QScrollArea):
         )
         self.setHorizontalScrollBarPolicy(policy)
         self.updateGeometry()
+
+    def eventFilter(self, watched: QObject, event: QEvent) -> bool:
+        # The page's minimum grew (a device name heard after the first show): say so, or the
+        # column keeps the old width and the page is cut on the right.
+        if watched is self.widget() and event.type() == QEvent.Type.LayoutRequest:
+            self.updateGeometry()
+        return super().eventFilter(watched, event)
 
     def minimumSizeHint(self) -> QSize:
         page = self.widget()

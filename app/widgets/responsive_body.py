@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from PySide6.QtCore import QSize, Signal
+from PySide6.QtCore import QEvent, QObject, QSize, Signal
 from PySide6.QtGui import QResizeEvent
 from PySide6.QtWidgets import QWidget
 
@@ -42,6 +42,19 @@ class ResponsiveBody(QWidget):
         self._compact: bool | None = None
         self._minimum: dict[bool, QSize] = {}
         self.measure()
+        # A minimum that grows while wide (a device heard, a longer name) is checked at once,
+        # not at the next resize: meanwhile a column would be squeezed and its page cut.
+        wide.installEventFilter(self)
+
+    def eventFilter(self, watched: QObject, event: QEvent) -> bool:
+        if (
+            watched is self._pages[False]
+            and event.type() == QEvent.Type.LayoutRequest
+            and self._compact is False
+            and not self._fits_wide(self.size())
+        ):
+            self._set_compact(True)
+        return super().eventFilter(watched, event)
 
     def measure(self) -> None:
         """Record each arrangement's minimum size (with its contents in it), then go wide."""

@@ -197,6 +197,10 @@ class TuningPanel(QWidget):
         self._staged: dict[tuple[str, int], AxisConfig] = {}
 
         self.device = QComboBox()
+        # As wide as the longest device name at all times (the stock policy sized it once, at
+        # first show, often before the devices were heard: 'Motion Cockpit Dem…' at 1600x1000
+        # when the window opened at that size).
+        self.device.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToContents)
         self.axis = QComboBox()
         self.device.currentIndexChanged.connect(self._device_chosen)
         self.axis.currentIndexChanged.connect(self._axis_chosen)
@@ -367,6 +371,9 @@ class TuningPanel(QWidget):
                 Qt.ItemDataRole.ToolTipRole,
             )
         self._loading = False
+        # Its minimum follows the names too (Qt refreshes only the size hint of a combo that
+        # adjusts to its contents): the longest name is shown whole, the page scrolls first.
+        self.device.setMinimumWidth(self.device.sizeHint().width())
         index = ids.index(current) if current in ids else 0
         if ids:
             self.device.setCurrentIndex(index)

@@ -270,6 +270,7 @@ class VehiclePanel(QWidget):
         index = self.choice.findData(picked) if picked is not None else 0
         self.choice.setCurrentIndex(max(0, index))
         self.choice.blockSignals(False)
+        self.choice.updateGeometry()  # its width follows the entry shown (signals were blocked)
 
     def _set_identity(self, v: VehicleState) -> None:
         if v.system_id:
