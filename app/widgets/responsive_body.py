@@ -12,14 +12,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from PySide6.QtCore import QSize, Signal
+from PySide6.QtCore import QEvent, QObject, QSize, Signal
 from PySide6.QtGui import QResizeEvent
 from PySide6.QtWidgets import QWidget
 
 MARGIN_PX = 16  # switch to wide only with this much room to spare beyond its minimum
 # Below this the three columns fit but are cramped (a 350-pixel plot, a scrolled tuning form):
-# 1440x900 and up get columns, 1366x768 and 1280x800 the tabs.
-WIDE_FROM = QSize(1380, 700)
+# 1440x900 and up get columns, 1366x768 and 1280x800 the tabs. The height is what a 1440x900
+# window leaves the body (675 px) under the fixed banner (state, two reason lines, the safety
+# row: 130 px), the menu and status bars and the demo notice; 700 kept 1440x900 compact.
+WIDE_FROM = QSize(1380, 640)
 
 
 class ResponsiveBody(QWidget):
@@ -40,6 +42,19 @@ class ResponsiveBody(QWidget):
         self._compact: bool | None = None
         self._minimum: dict[bool, QSize] = {}
         self.measure()
+        # A minimum that grows while wide (a device heard, a longer name) is checked at once,
+        # not at the next resize: meanwhile a column would be squeezed and its page cut.
+        wide.installEventFilter(self)
+
+    def eventFilter(self, watched: QObject, event: QEvent) -> bool:
+        if (
+            watched is self._pages[False]
+            and event.type() == QEvent.Type.LayoutRequest
+            and self._compact is False
+            and not self._fits_wide(self.size())
+        ):
+            self._set_compact(True)
+        return super().eventFilter(watched, event)
 
     def measure(self) -> None:
         """Record each arrangement's minimum size (with its contents in it), then go wide."""
