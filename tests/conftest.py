@@ -1,8 +1,15 @@
 """Test-wide settings: Qt renders offscreen (no screen on CI), XDG dirs point at a temp dir."""
 
 import os
+import signal
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+# A runner started in the background by a non-interactive shell (`cmd &`) ignores SIGINT, and
+# every program a test starts would inherit that (Python then installs no Ctrl-C handler): the
+# tests of Ctrl-C and of the signals a command gets back need the terminal's default.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import pytest
 from hypothesis import settings
