@@ -234,7 +234,12 @@ def test_x52_slider_on_aux2_rc6_tilts_the_arducopter_mount(arducopter):
             ),
         )
         assert tilted > start_pitch + 20.0
-        assert watch.rc6 is not None and watch.rc6 >= 1900  # the vehicle's own RC_CHANNELS
+        # The vehicle's own RC_CHANNELS (5 Hz on the observer link) can trail the mount's tilt.
+        wait_until(
+            lambda: watch.rc6 is not None and watch.rc6 >= 1900,
+            10.0,
+            lambda: f"RC_CHANNELS showing RC6 high (RC6 {watch.rc6})",
+        )
     finally:
         stop.set()
         core.wake()
