@@ -236,6 +236,8 @@ def test_link_lost_within_1_5_s_of_streamed_telemetry_and_recovered(sim):
             assert wait_for(lambda: link.vehicle().link_up, 3.0)
             assert wait_for(lambda: link.vehicle().epoch == epoch + 1, 3.0)
             assert "restarted" in link.vehicle().change_reason
+            # The event follows the state change on the receive thread: wait for it.
+            assert wait_for(lambda: any(k == "vehicle_changed" for _t, k in events), 3.0)
             kinds = [k for _t, k in events if k in ("link_up", "link_lost", "vehicle_changed")]
             assert kinds == ["link_up", "link_lost", "link_up", "vehicle_changed"]
             assert "heartbeat" in [k for _t, k in events]
