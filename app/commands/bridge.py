@@ -16,6 +16,8 @@ escape sequences shown as `\x1b`, never obeyed), at most 20 STATUSTEXT lines a s
 from __future__ import annotations
 
 import argparse
+import contextlib
+import logging
 import queue
 import signal
 import sys
@@ -51,6 +53,45 @@ STORY_EVENTS = (
     "estop",
     "estop_confirmed",
 )
+# What the core logs as a warning and also reports as an event the bridge prints (logger: the
+# messages' starts). The event's line on stdout is the one a pilot reads; the log's copy on
+# stderr would tell the same loss twice, so it is dropped while the bridge prints events.
+TOLD_AS_EVENTS = {
+    "app.core.link.mavlink_link": ("link lost:", "vehicle changed:"),  # link_lost, vehicle_changed
+    "app.core.input.loop": ("input device lost:",),  # device lost
+    # device lost / stale while not engaged; estop_confirmed
+    "app.core.control.safety": ("control device %s %s (state", "e-stop: vehicle disarmed"),
+}
+
+
+class ToldAsEvents(logging.Filter):
+    """Drops the log records of TOLD_AS_EVENTS for one logger (see there)."""
+
+    def __init__(self, starts: tuple[str, ...]) -> None:
+        super().__init__()
+        self._starts = starts
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (isinstance(record.msg, str) and record.msg.startswith(self._starts))
+
+
+@contextlib.contextmanager
+def events_told_once(printing: bool):
+    """While the bridge prints the core's events (`printing`), the core's warnings that say the
+    same are not logged too; with --quiet (no event lines) they are the pilot's only word."""
+    if not printing:
+        yield
+        return
+    installed = []
+    for name, starts in TOLD_AS_EVENTS.items():
+        logger, told = logging.getLogger(name), ToldAsEvents(starts)
+        logger.addFilter(told)
+        installed.append((logger, told))
+    try:
+        yield
+    finally:
+        for logger, told in installed:
+            logger.removeFilter(told)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -327,7 +368,8 @@ def run(args: argparse.Namespace) -> int:
     # run() is called some other way (a test calling main() in-process).
     signals = take_early() or SignalPipe()
     try:
-        return _run(args, config, signals, demo_mode)
+        with events_told_once(printing=not args.quiet):
+            return _run(args, config, signals, demo_mode)
     finally:
         signals.close()
 
@@ -361,7 +403,7 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
         ):
             messages.put(f"bridge: {kind}: {_describe(payload)}")
         elif kind == "device" and devices_listed.is_set():
-            messages.put(f"bridge: device {payload.kind}: {payload.device_id}")
+            messages.put(f"bridge: device {_device_text(payload)}")
 
     def print_messages() -> None:
         held = vehicle_lines.held_back()
@@ -556,14 +598,22 @@ def _wait_for_vehicle(core, timeout_s: float, stop: threading.Event, wait) -> bo
     return False
 
 
+def _device_text(event) -> str:
+    """'lost: evemu:rec.evemu (Demo Stick): recording ended after 80 events' (a DeviceEvent)."""
+    info = getattr(event, "info", None)
+    name = f" ({info.identity.name})" if info is not None else ""
+    reason = f": {event.reason}" if getattr(event, "reason", "") else ""
+    return f"{event.kind}: {event.device_id}{name}{reason}"
+
+
 def _describe(payload) -> str:
     if isinstance(payload, VehicleState):
         return (
             f"vehicle system {payload.system_id} ({payload.autopilot}), "
             f"mode {payload.mode or '?'}, {'armed' if payload.armed else 'disarmed'}"
         )
-    if isinstance(payload, float):  # link_lost: seconds without a vehicle heartbeat
-        return f"no vehicle heartbeat for {payload:.1f} s"
+    if isinstance(payload, float):  # link_lost: seconds without any message from the vehicle
+        return f"no message from the vehicle for {payload:.1f} s"
     if isinstance(payload, tuple) and len(payload) == 3:
         old, new, reason = payload
         return f"{getattr(old, 'value', old)} -> {getattr(new, 'value', new)}: {reason}"
