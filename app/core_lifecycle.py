@@ -13,16 +13,24 @@ beside it, the old one is stopped first and comes back if the new one fails. Whi
 is armed, Apply and reconnect is refused (and so are Look again and the demo button on a real
 link): restarting the link in the air is never one click. The demo pilot engages and arms by
 itself only against the built-in vehicle (or with an explicit `--fly`), never on a real link.
+
+A source that waits for a writer (`evemu:FIFO`, `evemu:-`) is not opened in the core's start:
+`StreamOpener` opens it on its own thread (the wait for the writer and the evemu header, up to
+STREAM_HEADER_TIMEOUT_S), the window says the source waits, and its device is added to the
+running core when the header has come. Stopping the core calls the wait off.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from PySide6.QtCore import QObject, Qt, Signal, Slot
 
 from app.settings import GuiSettings
 from app.window_layout import NO_MOTION_TEXT
@@ -52,6 +60,85 @@ DEMO_REAL_LINK_TEXT = (
 # A core just started has no input loop for a moment: not "dead" within this grace.
 CORE_START_GRACE_S = 2.0
 ARMED_REFUSAL = "the vehicle is armed — land and disarm first (the running link stays up)"
+# How long a stream source (evemu:FIFO) may take to send its header, as in the bridge.
+STREAM_HEADER_TIMEOUT_S = 30.0
+
+
+def waiting_text(spec: str) -> str:
+    """What the window says while a stream source waits for its writer."""
+    return (
+        f"{spec}: waiting for a writer (up to {STREAM_HEADER_TIMEOUT_S:.0f} s); the device "
+        "appears when its recorder starts writing."
+    )
+
+
+class StreamOpener(QObject):
+    """Opens one stream source spec on its own thread, so the wait for its writer and header
+    never runs on the GUI thread. `on_finished(opener, sources, error text)` is called on the
+    thread this object lives in (the GUI thread: created there); `cancel()` ends the wait
+    within 0.25 s and closes the FIFO."""
+
+    _finished = Signal(object, str)
+
+    def __init__(
+        self,
+        spec: str,
+        core: Any,
+        on_finished: Callable[[StreamOpener, list[Any], str], None],
+        parent: QObject | None = None,
+    ) -> None:
+        super().__init__(parent)
+        self.spec = spec
+        self.core = core  # the core the sources are for; another one running by then: closed
+        self._on_finished = on_finished
+        self._cancel = threading.Event()
+        self._thread = threading.Thread(target=self._open, name=f"evemu-open {spec}", daemon=True)
+        # Emitted on the opener's thread, delivered on this object's (the GUI) thread.
+        self._finished.connect(self._deliver, Qt.ConnectionType.QueuedConnection)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancel.is_set()
+
+    def _open(self) -> None:
+        from app.core.input.opener import open_sources
+        from app.core.untrusted import WaitCancelled
+
+        try:
+            sources = open_sources(
+                self.spec, header_timeout_s=STREAM_HEADER_TIMEOUT_S, cancel=self._cancel
+            )
+        except WaitCancelled:
+            return  # the core stopped while it waited: the FIFO is closed already
+        except (OSError, ValueError) as exc:
+            sources, error = [], f"{self.spec}: {exc}"
+        else:
+            error = ""
+        if self._cancel.is_set():
+            close_sources(sources)
+            return
+        try:
+            self._finished.emit(sources, error)
+        except RuntimeError:  # the window (this object's parent) is gone: nobody takes them
+            close_sources(sources)
+
+    @Slot(object, str)
+    def _deliver(self, sources: list[Any], error: str) -> None:
+        self._on_finished(self, sources, error)
+
+
+def close_sources(sources: list[Any]) -> None:
+    for source in sources:
+        try:
+            source.close()
+        except OSError as exc:
+            log.debug("closing %s: %s", getattr(source, "device_id", source), exc)
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +195,7 @@ class CoreLifecycle:
         self.started_at = 0.0
         self.running_settings: GuiSettings = window.settings  # what the running core was built from
         self.demo_flying = False  # the demo pilot automates the built-in vehicle now
+        self.streams: list[StreamOpener] = []  # stream sources still waiting for their writer
 
     # ------------------------------------------------------------------ start / stop
     def start(self) -> bool:
@@ -167,6 +255,12 @@ class CoreLifecycle:
         once more. False: no new core (the old one, if kept, still runs)."""
         w = self.w
         config, demo_mode, fly = self.config()
+        # A stream source waits for its writer: opened beside the running core, not in its start.
+        from app.core.input.opener import waits_for_a_writer
+
+        waiting = [spec for spec in config.sources if waits_for_a_writer(spec)]
+        if waiting:
+            config = replace(config, sources=[s for s in config.sources if s not in waiting])
         old_config = getattr(self.core, "config", None)
         core, ran, failures = self._start_first_that_works(config)
         if core is None and keep_old and self.core is not None and _shares(old_config, config):
@@ -202,7 +296,7 @@ class CoreLifecycle:
                 f"Motion output not running — {reason}\n"
                 "Fix it in Connections; the cockpit flies without it."
             )
-        if self.sources and not ran.sources:
+        if self.sources and not ran.sources and not waiting:
             dropped.append("without input devices")
         if dropped:
             self.startup_error += f" Flying {' and '.join(dropped)}."
@@ -214,6 +308,8 @@ class CoreLifecycle:
             self.startup_error = f"{self.startup_error} {DEMO_REAL_LINK_TEXT}".strip()
         elif self.demo_flying:
             self.startup_error = f"{self.startup_error} {DEMO_FLYING_TEXT}".strip()
+        for spec in waiting:
+            self.startup_error = f"{self.startup_error} {waiting_text(spec)}".strip()
         w.show_demo_state(self.demo_flying)
         w.show_startup_error(self.startup_error)
         w.show_profile_problems(core.profiles.problems)
@@ -230,9 +326,49 @@ class CoreLifecycle:
             connected += f"; {DEMO_MODE_TEXT}"
         w.statusBar().showMessage(connected, STATUS_MESSAGE_MS)
         w.core_started.emit()
+        for spec in waiting:
+            self._open_stream(spec, core)
         if not core.snapshot().devices:
             self._no_devices(core, config)
         return True
+
+    # ------------------------------------------------------------------ stream sources
+    def _open_stream(self, spec: str, core: Any) -> None:
+        opener = StreamOpener(spec, core, self._stream_opened, parent=self.w)
+        self.streams.append(opener)
+        opener.start()
+
+    def _stream_opened(self, opener: StreamOpener, sources: list[Any], error: str) -> None:
+        """GUI thread: the stream's header came (its device joins the running core) or the
+        wait failed (said in the window; Look again tries once more)."""
+        if opener in self.streams:
+            self.streams.remove(opener)
+        opener.deleteLater()
+        core = self.core
+        if opener.cancelled or opener.core is not core or core is None:
+            close_sources(sources)
+            return
+        for source in sources:
+            core.add_source(source)
+        text = self.startup_error.replace(waiting_text(opener.spec), "")
+        if error:
+            error = f"{error} — start the recorder, then press Look again."
+            text = f"{text} {error}"
+            self.w.statusBar().showMessage(error, STATUS_MESSAGE_MS)
+        self.startup_error = " ".join(text.split())
+        self.w.show_startup_error(self.startup_error)
+        self.w.show_profile_problems(core.profiles.problems)
+        if not sources and not core.snapshot().devices:
+            self.w.devices.set_empty_text(" ".join([error, self._waiting_note()]).strip())
+
+    def _waiting_note(self) -> str:
+        return " ".join(waiting_text(o.spec) for o in self.streams)
+
+    def _cancel_streams(self) -> None:
+        # Not deleted here: a delivery already queued still comes and closes what it carries.
+        for opener in self.streams:
+            opener.cancel()
+        self.streams = []
 
     def stop_demo(self) -> None:
         """Stop the demo pilot flying the built-in vehicle: back to the remembered devices (the
@@ -273,6 +409,9 @@ class CoreLifecycle:
         """Say why no device is listed; on a bare start with the built-in vehicle, fall back to
         the demo pilot so the cockpit shows something flying."""
         w = self.w
+        if self.streams:  # a stream source is on its way: no fallback, say what it waits for
+            w.devices.set_empty_text(self._waiting_note())
+            return
         reason = " ".join(core.startup_notes) or "No joystick, throttle or pedals found."
         w.devices.set_empty_text(reason)
         if w.options.demo_fallback and config.mavlink is None and "demo" not in self.sources:
@@ -288,6 +427,7 @@ class CoreLifecycle:
         core, thread = self.core, self.input_thread
         self.core = None
         self.input_thread = None
+        self._cancel_streams()
         w.tuning.set_core(None)
         w.show_motion_page(False)
         w.alarm_wiring.silence()  # no core, no state to sound an alarm about

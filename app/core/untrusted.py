@@ -108,6 +108,13 @@ class WaitInterrupted(OSError):
         self.signum = signum
 
 
+class WaitCancelled(OSError):
+    """The wait for data was called off by its owner (`wait_readable`'s `cancel` was set)."""
+
+    def __init__(self) -> None:
+        super().__init__(errno.ECANCELED, "the wait for data was called off")
+
+
 def open_regular(path: str | os.PathLike[str], max_bytes: int) -> int:
     """Open `path` for reading without blocking and return the fd, or raise: OSError when it
     cannot be opened (the caller's usual message), UntrustedInputError when it is not a regular
@@ -358,9 +365,14 @@ _WAIT_SLICE_S = 0.25
 
 
 def wait_readable(
-    fd: int, timeout_s: float, *, announce: Callable[[], None] | None = None
+    fd: int,
+    timeout_s: float,
+    *,
+    announce: Callable[[], None] | None = None,
+    cancel: threading.Event | None = None,
 ) -> bool:
-    """Wait up to `timeout_s` for `fd` to have data (or its end); True when it has. On the main
+    """Wait up to `timeout_s` for `fd` to have data (or its end); True when it has. `cancel` set
+    (by another thread) ends the wait within a slice (0.25 s) with WaitCancelled. On the main
     thread SIGINT and SIGTERM end the wait: as they would anyway with the default handlers, and
     with WaitInterrupted where the process's handler only wakes its main loop (the bridge),
     which would otherwise sit out the whole timeout. Such a process still gets the signal's
@@ -381,6 +393,8 @@ def wait_readable(
     def check() -> None:
         if arrived:
             raise WaitInterrupted(arrived[0])
+        if cancel is not None and cancel.is_set():
+            raise WaitCancelled()
 
     try:
         if main:

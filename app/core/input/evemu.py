@@ -19,6 +19,7 @@ import logging
 import os
 import re
 import stat
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -691,6 +692,7 @@ class EvemuSource:
         device_id: str | None = None,
         header_timeout_s: float = 30.0,
         clock: Callable[[], int] = time.monotonic_ns,
+        cancel: threading.Event | None = None,
     ) -> None:
         if speed is not None and not speed > 0:
             raise ValueError(f"{name}: replay speed must be > 0 (or None for as fast as possible)")
@@ -714,6 +716,9 @@ class EvemuSource:
         self._lateness_ns = 0
         self.events_replayed = 0
         self.loops_done = 0
+        # Set by another thread (the window's opener): the wait for the header ends with
+        # untrusted.WaitCancelled within 0.25 s.
+        self._cancel = cancel
         self._read_header(header_timeout_s)
         self.info = self._with_first_values(self._parser.device.info(f"evemu:{name}"))
         self.device_id = device_id or f"evemu:{os.path.basename(name) or name}"
@@ -751,7 +756,9 @@ class EvemuSource:
                         left,
                     )
 
-                if not untrusted.wait_readable(self._fd, left, announce=None if said else say):
+                if not untrusted.wait_readable(
+                    self._fd, left, announce=None if said else say, cancel=self._cancel
+                ):
                     said = True
                     continue
                 said = True

@@ -5,6 +5,9 @@
 from __future__ import annotations
 
 import errno
+import os
+import stat
+import threading
 
 from app.core.input import devices
 from app.core.input.demo import VehicleView, demo_sources
@@ -19,16 +22,36 @@ SPEC_FORMS = (
 )
 
 
+def waits_for_a_writer(spec: str) -> bool:
+    """True for an `evemu:` spec naming a stream, stdin (`evemu:-`) or a FIFO: opening it waits
+    for the writer's header (up to 30 s), so a window opens it off its GUI thread. Looks at the
+    path only (a stat): never opens it, never blocks; a path that cannot be looked at is False
+    (opening it says what is wrong, at once)."""
+    kind, _sep, arg = spec.partition(":")
+    if kind.strip().lower() != "evemu" or not arg:
+        return False
+    if arg == "-":
+        return True
+    try:
+        return stat.S_ISFIFO(os.stat(arg).st_mode)
+    except (OSError, ValueError):
+        return False
+
+
 def open_sources(
     spec: str,
     *,
     input_dir: str = devices.DEFAULT_INPUT_DIR,
     grab: bool = False,
     vehicle: VehicleView | None = None,
+    header_timeout_s: float = 30.0,
+    cancel: threading.Event | None = None,
 ) -> list[Source]:
     """Sources for a command-line spec (see SPEC_FORMS). Raises ValueError / OSError with a message
     that names the spec and the fix. `vehicle` (the vehicle as telemetry shows it) lets the demo
-    pilot fly on the vehicle's climb and altitude and wait for its arm."""
+    pilot fly on the vehicle's climb and altitude and wait for its arm. An evemu stream waits up
+    to `header_timeout_s` for its header; `cancel` set by another thread ends that wait
+    (untrusted.WaitCancelled)."""
     kind, sep, arg = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "evdev" and not sep:
@@ -59,7 +82,7 @@ def open_sources(
     if kind == "evemu":
         if not arg:
             raise ValueError(f"source {spec!r}: give a recording file, or - for stdin")
-        return [open_evemu_source(arg)]
+        return [open_evemu_source(arg, header_timeout_s=header_timeout_s, cancel=cancel)]
     if kind == "demo" and not arg:
         return list(demo_sources(vehicle=vehicle))
     if kind == "log":
