@@ -3,6 +3,10 @@
 DEVICE is /dev/input/eventN, a usb id (044f:b679) or part of the name. The file replays with
 `--source evemu:FILE` and reads in evemu-replay. Reads without grabbing; stops after --duration
 or on Ctrl-C. No Qt.
+
+FILE may be a FIFO that a live reader takes the recording from (`bridge --source evemu:FIFO` in
+another terminal): the command says it waits for that reader and waits at most
+--reader-timeout seconds (default 30, as the reader waits for its writer), never in open().
 """
 
 from __future__ import annotations
@@ -14,7 +18,10 @@ import time
 from typing import Any
 
 from app.commands._arguments import seconds
+from app.core import untrusted
 from app.core.input import devices, evemu
+
+READER_TIMEOUT_S = 30.0
 
 
 def register(subparsers: Any) -> None:
@@ -32,25 +39,49 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--duration", type=seconds, default=None, help="stop after S seconds (default: Ctrl-C)"
     )
+    parser.add_argument(
+        "--reader-timeout",
+        type=seconds,
+        default=READER_TIMEOUT_S,
+        metavar="S",
+        help="when the output is a FIFO: wait at most S seconds for a program to read it, "
+        f"e.g. `motion-cockpit bridge --source evemu:FIFO` (default {READER_TIMEOUT_S:g})",
+    )
     parser.add_argument("--input-dir", default=devices.DEFAULT_INPUT_DIR, help=argparse.SUPPRESS)
     parser.set_defaults(func=handler)
 
 
 def record(
-    device: Any, out_path: str, *, duration_s: float | None, clock: Any = time.monotonic
+    device: Any,
+    out_path: str,
+    *,
+    duration_s: float | None,
+    clock: Any = time.monotonic,
+    reader_timeout_s: float = READER_TIMEOUT_S,
 ) -> int:
-    """Record `device` (a python-evdev InputDevice) into `out_path`. Returns events written."""
+    """Record `device` (a python-evdev InputDevice) into `out_path`. Returns events written.
+    A FIFO is waited for (a reader) at most `reader_timeout_s`: UntrustedInputError after."""
     description = evemu.device_from_evdev(device)
     phys = getattr(device, "phys", "") or ""
     comments = [
         "Recorded by motion-cockpit record",
         f"Device node: {getattr(device, 'path', '?')}  phys: {phys}",
     ]
+
+    def say_waiting() -> None:
+        print(
+            f"record: {out_path}: waiting for a reader on the FIFO (up to {reader_timeout_s:g} s;"
+            " Ctrl-C to stop)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    fd = untrusted.open_for_writing(out_path, reader_timeout_s, announce=say_waiting)
     deadline = None if duration_s is None else clock() + duration_s
-    with open(out_path, "w", encoding="utf-8") as fp:
+    with open(fd, "w", encoding="utf-8") as fp:
         writer = evemu.EvemuWriter(fp, description, comments)
-        writer.flush()
         try:
+            writer.flush()  # a Ctrl-C once the header is out ends the recording, never a traceback
             while deadline is None or clock() < deadline:
                 left = 0.5 if deadline is None else max(0.0, min(0.5, deadline - clock()))
                 ready, _, _ = select.select([device.fd], [], [], left)
@@ -88,7 +119,17 @@ def handler(args: argparse.Namespace) -> int:
     try:
         print(f"recording {device.name} ({path}) to {args.output}; Ctrl-C to stop", file=sys.stderr)
         try:
-            count = record(device, args.output, duration_s=args.duration)
+            count = record(
+                device, args.output, duration_s=args.duration, reader_timeout_s=args.reader_timeout
+            )
+        except untrusted.UntrustedInputError as exc:
+            print(
+                f"record: {args.output}: {exc.message}; start the reader first (e.g. "
+                f"`motion-cockpit bridge --source evemu:{args.output}`), or give a regular file "
+                "name",
+                file=sys.stderr,
+            )
+            return 1
         except OSError as exc:
             print(f"record: {args.output}: {exc.strerror or exc}", file=sys.stderr)
             return 1

@@ -11,7 +11,8 @@ reads through here, so they all keep the same rules:
   long ones slowly and with a ValueError), finite floats only (no NaN / Infinity, no 1e400), and
   text that is valid Unicode (no lone surrogates from `\\ud800` escapes, which cannot be printed).
 - streams only where a stream is the documented point (`open_stream`: a FIFO for evemu
-  replay), opened without blocking, so a FIFO with no writer never hangs start-up;
+  replay; `open_for_writing`: a FIFO a recording streams into), opened without blocking, so a
+  FIFO with no writer (or no reader) never hangs a command: the wait is bounded and said;
 - folders a user names for output (`prepare_directory`) are checked to be writable directories
   and created level by level within a bounded depth (never the recursion of
   `mkdir(parents=True)`), and output files (`write_regular_file`) replace only a regular file;
@@ -427,6 +428,52 @@ def wait_readable(
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
+_READER_POLL_S = 0.05
+
+
+def open_for_writing(
+    path: str | os.PathLike[str],
+    reader_timeout_s: float,
+    *,
+    announce: Callable[[], None] | None = None,
+) -> int:
+    """Open `path` to write a stream into, never blocking in open(): a FIFO (a named pipe, or the
+    pipe /dev/stdout names) is opened once a program has it open for reading, waiting at most
+    `reader_timeout_s` (the kernel cannot be asked to wake us for a reader: tried every 50 ms;
+    `announce` is called once when there is none yet); anything else is opened as
+    open(path, "w") opens it (created or truncated). Returns a blocking fd. Raises
+    UntrustedInputError when no reader came in time, OSError as open() does; on the main thread
+    Ctrl-C ends the wait (KeyboardInterrupt), as it does any wait."""
+    target = _check_path_text(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NONBLOCK | os.O_CLOEXEC
+    flags |= getattr(os, "O_NOCTTY", 0)
+    deadline = time.monotonic() + max(0.0, reader_timeout_s)
+    said = False
+    while True:
+        try:
+            fd = os.open(target, flags, 0o666)
+        except OSError as exc:
+            if exc.errno != errno.ENXIO:  # ENXIO: a FIFO nobody reads (yet)
+                raise
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise UntrustedInputError(
+                    f"is a FIFO (named pipe) and no program opened it for reading within "
+                    f"{reader_timeout_s:g} s"
+                ) from None
+            if not said and announce is not None:
+                said = True
+                announce()
+            time.sleep(min(left, _READER_POLL_S))
+            continue
+        try:
+            os.set_blocking(fd, True)  # written like any file from here on
+        except BaseException:
+            os.close(fd)
+            raise
+        return fd
 
 
 def prepare_directory(
