@@ -134,11 +134,9 @@ class StreamOpener(QObject):
 
 
 def close_sources(sources: list[Any]) -> None:
-    for source in sources:
-        try:
-            source.close()
-        except OSError as exc:
-            log.debug("closing %s: %s", getattr(source, "device_id", source), exc)
+    from app.core.input.source import close_all
+
+    close_all(sources)
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,6 +15,8 @@ import sys
 import threading
 from pathlib import Path
 
+import pytest
+
 from app.core.input import evemu
 
 REPO = Path(__file__).resolve().parents[1]
@@ -70,48 +72,52 @@ def device_node(tmp_path: Path) -> str:
     return str(node)
 
 
-def test_a_fifo_with_no_reader_is_waited_for_a_bounded_time_and_said(tmp_path):
-    fifo = tmp_path / "live.evemu"
-    os.mkfifo(fifo)
-    proc = record(device_node(tmp_path), "-o", str(fifo), "--reader-timeout", "1")
-    try:
-        _out, err = proc.communicate(timeout=BOUND_S)
-    finally:
+@pytest.fixture
+def recorder(tmp_path):
+    """start(reader timeout) -> (FIFO, the `record` process writing into it, its stderr lines);
+    a process still running at the end is killed."""
+    started: list[subprocess.Popen] = []
+
+    def start(reader_timeout: str) -> tuple[Path, subprocess.Popen, Lines]:
+        fifo = tmp_path / "live.evemu"
+        os.mkfifo(fifo)
+        proc = record(device_node(tmp_path), "-o", str(fifo), "--reader-timeout", reader_timeout)
+        started.append(proc)
+        return fifo, proc, Lines(proc.stderr)
+
+    yield start
+    for proc in started:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 1, err
-    lines = err.splitlines()
+
+
+def test_a_fifo_with_no_reader_is_waited_for_a_bounded_time_and_said(recorder):
+    fifo, proc, errors = recorder("1")
+    assert proc.wait(timeout=BOUND_S) == 1, errors.lines
+    errors.join()
+    lines = errors.lines
     waiting = [line for line in lines if "waiting for a reader" in line]
-    assert len(waiting) == 1 and str(fifo) in waiting[0], err
+    assert len(waiting) == 1 and str(fifo) in waiting[0], lines
     verdict = lines[-1]
-    assert verdict.startswith(f"record: {fifo}: ") and "no program opened it" in verdict, err
-    assert "within 1 s" in verdict and "regular file" in verdict, err
-    assert "bridge --source evemu:" in verdict, err  # what to start first
-    assert "wrote" not in err
+    assert verdict.startswith(f"record: {fifo}: ") and "no program opened it" in verdict, lines
+    assert "within 1 s" in verdict and "regular file" in verdict, lines
+    assert "bridge --source evemu:" in verdict, lines  # what to start first
+    assert not any("wrote" in line for line in lines)
 
 
-def test_a_reader_that_comes_gets_the_recording(tmp_path):
-    fifo = tmp_path / "live.evemu"
-    os.mkfifo(fifo)
-    proc = record(device_node(tmp_path), "-o", str(fifo), "--reader-timeout", "30")
-    errors = Lines(proc.stderr)
-    try:
-        assert errors.wait_for("waiting for a reader"), errors.lines
-        with open(fifo, "rb") as reader:  # the reader comes: the recording flows into it
-            assert errors.wait_for("recording Thrustmaster T-Rudder"), errors.lines
-            header = b""
-            while b"Waiting for events" not in header:
-                chunk = reader.read1(4096)
-                assert chunk, header
-                header += chunk
-            proc.send_signal(signal.SIGINT)  # Ctrl-C ends an open-ended recording
-            assert proc.wait(timeout=BOUND_S) == 0, errors.lines
-            header += reader.read()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+def test_a_reader_that_comes_gets_the_recording(recorder):
+    fifo, proc, errors = recorder("30")
+    assert errors.wait_for("waiting for a reader"), errors.lines
+    with open(fifo, "rb") as reader:  # the reader comes: the recording flows into it
+        header = b""
+        while b"Waiting for events" not in header:
+            chunk = reader.read1(4096)
+            assert chunk, header
+            header += chunk
+        proc.send_signal(signal.SIGINT)  # Ctrl-C ends an open-ended recording
+        assert proc.wait(timeout=BOUND_S) == 0, errors.lines
+        header += reader.read()
     errors.join()
     desc, events = evemu.parse_text(header.decode())
     assert (desc.vendor, desc.product, desc.name) == (0x044F, 0xB679, "Thrustmaster T-Rudder")
@@ -119,17 +125,9 @@ def test_a_reader_that_comes_gets_the_recording(tmp_path):
     assert any(line.startswith("wrote 0 events to") for line in errors.lines), errors.lines
 
 
-def test_ctrl_c_ends_the_wait_for_a_reader(tmp_path):
-    fifo = tmp_path / "live.evemu"
-    os.mkfifo(fifo)
-    proc = record(device_node(tmp_path), "-o", str(fifo), "--reader-timeout", "600")
-    errors = Lines(proc.stderr)
-    try:
-        assert errors.wait_for("waiting for a reader"), errors.lines
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=BOUND_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, errors.lines  # the shell's code for Ctrl-C; nothing written
+def test_ctrl_c_ends_the_wait_for_a_reader(recorder):
+    _fifo, proc, errors = recorder("600")
+    assert errors.wait_for("waiting for a reader"), errors.lines
+    proc.send_signal(signal.SIGINT)
+    # The shell's code for Ctrl-C, long before the 600 s; nothing was written.
+    assert proc.wait(timeout=BOUND_S) == 130, errors.lines

@@ -18,6 +18,7 @@ from app.core.types import SafetyState
 from app.main_window import NO_MOTION_TEXT, MainWindow, StartOptions
 from app.settings import GuiSettings, load_settings
 from app.widgets.state_banner import ESTOP_SHORTCUT
+from tests.widgets.started_windows import started_windows
 
 FLYING_AT_S = 21.0  # into the demo script: climbing turn, sticks and throttle off centre
 
@@ -50,20 +51,9 @@ def mid_flight_factory(config):
 
 @pytest.fixture
 def window(qtbot, tmp_path):
-    windows = []
-
-    def make(options: StartOptions, **kwargs) -> MainWindow:
-        w = MainWindow(GuiSettings(), options, settings_file=tmp_path / "settings.json", **kwargs)
-        qtbot.addWidget(w)
-        w.resize(1600, 1000)  # the wide layout: every panel visible at once
-        w.show()
-        assert w.start_core(), w.startup_label.text()
-        windows.append(w)
-        return w
-
-    yield make
-    for w in windows:
-        w.stop_core()
+    # The wide layout: every panel visible at once.
+    with started_windows(qtbot, tmp_path, size=(1600, 1000), settings_name="settings.json") as make:
+        yield make
 
 
 def test_window_builds_and_bars_follow_demo(window, qtbot):

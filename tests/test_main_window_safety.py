@@ -10,25 +10,13 @@ from app.core.types import SafetyState
 from app.main_window import ESTOP_SENT_TEXT, NO_CORE_STATE, MainWindow, StartOptions
 from app.settings import GuiSettings, load_settings
 from tests.widgets.parked_pilot import engage_and_arm, parked_factory
+from tests.widgets.started_windows import started_windows
 
 
 @pytest.fixture
 def window(qtbot, tmp_path):
-    windows = []
-
-    def make(options: StartOptions, settings: GuiSettings | None = None, **kwargs) -> MainWindow:
-        w = MainWindow(
-            settings or GuiSettings(), options, settings_file=tmp_path / "s.json", **kwargs
-        )
-        qtbot.addWidget(w)
-        w.show()
-        assert w.start_core(), w.startup_label.text()
-        windows.append(w)
-        return w
-
-    yield make
-    for w in windows:
-        w.stop_core()
+    with started_windows(qtbot, tmp_path) as make:
+        yield make
 
 
 def status_text(w: MainWindow) -> str:

@@ -14,11 +14,12 @@ from PySide6.QtWidgets import QDialog, QFileDialog, QLineEdit
 
 from app.alarm import AlarmController, SystemPlayer, alarm_for, write_tone
 from app.core.types import SafetyState, VehicleState
-from app.main_window import MainWindow, StartOptions
-from app.settings import GuiSettings, load_settings
+from app.main_window import StartOptions
+from app.settings import load_settings
 from app.widgets.hold_button import HoldButton
 from app.widgets.state_banner import ACK_SHORTCUT, StateBanner
 from tests.widgets.parked_pilot import engage_and_arm, parked_factory
+from tests.widgets.started_windows import started_windows
 
 
 class FakePlayer:
@@ -143,25 +144,8 @@ def activate(qtbot, window) -> None:
 
 @pytest.fixture
 def cockpit(qtbot, tmp_path):
-    made = []
-
-    def make(**kwargs) -> MainWindow:
-        w = MainWindow(
-            GuiSettings(),
-            StartOptions(sources=()),
-            settings_file=tmp_path / "settings.json",
-            **kwargs,
-        )
-        qtbot.addWidget(w)
-        w.resize(1280, 800)
-        w.show()
-        assert w.start_core(), w.startup_label.text()
-        made.append(w)
-        return w
-
-    yield make
-    for w in made:
-        w.stop_core()
+    with started_windows(qtbot, tmp_path, size=(1280, 800), settings_name="settings.json") as make:
+        yield lambda **kwargs: make(StartOptions(sources=()), **kwargs)
 
 
 def test_estop_raises_the_alarm_click_acknowledges_reset_clears(cockpit, qtbot):

@@ -31,6 +31,7 @@ from app.widgets.state_banner import (
 )
 from app.widgets.vehicle_panel import VehiclePanel
 from tests.widgets.parked_pilot import engage_and_arm, parked_factory
+from tests.widgets.started_windows import started_windows
 from tests.widgets.test_tuning_panel import ABS_X, STICK, STICK_PROFILE, FakeCore, attach
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,22 +39,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.fixture
 def window(qtbot, tmp_path):
-    made = []
-
-    def make(options: StartOptions, settings: GuiSettings | None = None, **kwargs) -> MainWindow:
-        w = MainWindow(
-            settings or GuiSettings(), options, settings_file=tmp_path / "s.json", **kwargs
-        )
-        qtbot.addWidget(w)
-        w.resize(1280, 800)
-        w.show()
-        assert w.start_core(), w.startup_label.text()
-        made.append(w)
-        return w
-
-    yield make
-    for w in made:
-        w.stop_core()
+    with started_windows(qtbot, tmp_path, size=(1280, 800)) as make:
+        yield make
 
 
 # ---------------------------------------------------------------- item 1: tuning in flight

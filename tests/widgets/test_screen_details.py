@@ -23,11 +23,12 @@ from PySide6.QtWidgets import (
 )
 
 from app.core import xdg
-from app.core.types import SafetyState
 from app.widgets.control_bar import ControlBar
 from app.widgets.shortcuts_dialog import ShortcutsDialog
 from app.widgets.theme import STYLE_SHEET_FILE
 from app.widgets.value_label import signed
+from tests.widgets.parked_pilot import engage_and_arm
+from tests.widgets.started_windows import started_windows
 
 TREE = Path(__file__).resolve().parents[2]
 
@@ -211,25 +212,10 @@ def test_the_estop_next_step_does_not_repeat_the_confirmation():
 
 @pytest.fixture
 def demo_window(qtbot, tmp_path):
-    from app.main_window import MainWindow, StartOptions
-    from app.settings import GuiSettings
+    from app.main_window import StartOptions
 
-    made = []
-
-    def make():
-        w = MainWindow(
-            GuiSettings(), StartOptions(sources=("demo",)), settings_file=tmp_path / "s.json"
-        )
-        qtbot.addWidget(w)
-        w.resize(1280, 800)
-        w.show()
-        assert w.start_core(), w.startup_label.text()
-        made.append(w)
-        return w
-
-    yield make
-    for w in made:
-        w.stop_core()
+    with started_windows(qtbot, tmp_path, size=(1280, 800)) as make:
+        yield lambda: make(StartOptions(sources=("demo",)))
 
 
 def test_engaged_banner_says_the_next_step_not_neutral_check_passed(demo_window, qtbot):
@@ -371,14 +357,10 @@ def test_compact_layout_shows_the_latency_beside_the_vehicle(demo_window, qtbot)
     w.resize(1366, 768)
     qtbot.waitUntil(w.is_compact, timeout=5000)
     assert w.select_tab("Vehicle")
-    qtbot.waitUntil(lambda: w.core.snapshot().control.engage_allowed, timeout=10000)
-    w.engage()
     # The demo pilot rests (sticks centred, throttle closed: nothing changes, nothing is sent
     # but the first frame) until the vehicle is armed; armed, it flies and the link measures
     # each frame's latency.
-    qtbot.waitUntil(lambda: w.core.snapshot().safety_state is SafetyState.ENGAGED, timeout=5000)
-    assert w.core.arm().ok
-    qtbot.waitUntil(lambda: w.core.snapshot().vehicle.armed, timeout=10000)
+    engage_and_arm(w.core, qtbot, timeout_ms=10000)
     latency = w.vehicle.values["latency"]
     qtbot.waitUntil(lambda: w.vehicle.text_of("latency").endswith(" ms"), timeout=10000)
     assert latency.isVisible() and not w.link.isVisible()  # the Link tab is not the one shown
