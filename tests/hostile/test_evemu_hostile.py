@@ -283,18 +283,32 @@ def test_a_problem_right_after_the_header_still_opens_and_plays_what_came_before
 
 
 # ------------------------------------------------------------------ size and timing
+READ_AT_A_TIME = 1 << 20  # a regular file is read lazily, 1 MiB at a time (input-devices.md)
+
+
 def test_a_burst_of_events_is_handed_out_in_bounded_reads(tmp_path):
+    # What is read is counted in bytes (the file's offset), not timed: a loaded machine cannot
+    # make it fail, and a reader that took in the whole file at once still would.
     path = tmp_path / "burst.evemu"
-    path.write_text(header() + report(0.0, 600) * 100_000)
-    t0 = time.monotonic()
-    src = evemu.open_evemu_source(str(path))
-    assert time.monotonic() - t0 < 2.0  # opening reads the header, not the file
-    sizes = []
-    for _ in range(5):
-        t1 = time.monotonic()
-        sizes.append(len(src.read(time.monotonic_ns())))
-        assert time.monotonic() - t1 < 1.0
+    path.write_text(header() + report(0.0, 600) * 100_000)  # 200,000 events, about 5 MB
+    size = path.stat().st_size
+    fd = os.open(path, os.O_RDONLY)
+    src = EvemuSource(fd, name=str(path))
+
+    def taken_in() -> int:
+        return os.lseek(fd, 0, os.SEEK_CUR)
+
+    assert taken_in() <= READ_AT_A_TIME < size // 4  # opening reads the header, not the file
+    sizes = [len(src.read(time.monotonic_ns())) for _ in range(5)]
     assert sizes == [MAX_EVENTS_PER_READ] * 5  # all due now, yet never more than the bound
+    assert taken_in() <= READ_AT_A_TIME  # 5,120 events handed out: nothing more read for them
+    delivered = sum(sizes)
+    with pytest.raises(SourceEnded):  # and on to the end, every read within the bound
+        for _ in range(1000):
+            batch = len(src.read(time.monotonic_ns()))
+            assert batch <= MAX_EVENTS_PER_READ
+            delivered += batch
+    assert taken_in() == size and delivered == 200_000  # nothing lost on the way
     src.close()
 
 
