@@ -27,6 +27,55 @@ def test_open_stream_opens_a_fifo_without_a_writer_at_once(tmp_path):
         os.close(fd)
 
 
+def test_another_thread_calls_a_wait_for_a_writer_off(tmp_path):
+    # The window waits for an evemu FIFO's writer on a thread of its own and ends that wait
+    # when the core stops: long before the wait's own timeout (600 s here).
+    fifo = tmp_path / "f"
+    os.mkfifo(fifo)
+    fd, _is_fifo = U.open_stream(fifo, 100)
+    cancel, waiting, outcome = threading.Event(), threading.Event(), []
+
+    def wait() -> None:
+        try:
+            U.wait_readable(fd, 600.0, announce=waiting.set, cancel=cancel)
+        except U.WaitCancelled as exc:
+            outcome.append(exc)
+
+    waiter = threading.Thread(target=wait, daemon=True)
+    try:
+        waiter.start()
+        assert waiting.wait(10)  # it waits: no writer
+        cancel.set()
+        waiter.join(10)
+        assert not waiter.is_alive() and len(outcome) == 1
+        assert "called off" in str(outcome[0])
+    finally:
+        os.close(fd)
+
+
+def test_open_for_writing_waits_for_a_reader_a_bounded_time_then_writes_to_it(tmp_path):
+    fifo = tmp_path / "f"
+    os.mkfifo(fifo)
+    said = []
+    with pytest.raises(U.UntrustedInputError, match="no program opened it for reading within"):
+        U.open_for_writing(fifo, 0.2, announce=lambda: said.append(1))
+    assert said == [1]  # said once, while it waited
+    reader = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        fd = U.open_for_writing(fifo, 0.2)
+        os.write(fd, b"E: 0.000000 0000 0000 0000\n")
+        os.close(fd)
+        assert os.read(reader, 100) == b"E: 0.000000 0000 0000 0000\n"
+    finally:
+        os.close(reader)
+    plain = tmp_path / "plain.evemu"
+    plain.write_text("old")
+    fd = U.open_for_writing(plain, 0.2)  # a regular file: replaced as open(path, "w") does
+    os.write(fd, b"new")
+    os.close(fd)
+    assert plain.read_text() == "new"
+
+
 @pytest.mark.parametrize("path", ["/dev/zero", "/dev/full"])
 def test_open_stream_refuses_devices(path):
     with pytest.raises(U.UntrustedInputError, match="character device"):
