@@ -252,6 +252,11 @@ class MainWindow(QMainWindow):
         self.tuning = TuningPanel()
         self.tuning.config_changed.connect(self._tuning_changed)
         self.tuning.profile_saved.connect(self._tuning_save)
+        from app.widgets.mapping_page import MappingPage
+
+        self.mapping = MappingPage()  # issue 22: every control's role or action
+        self.mapping.profile_applied.connect(self.tuning.reload_profile)
+        self.mapping.profile_saved.connect(self._tuning_save)
         self.tabs = QTabWidget()
         # --tab or a click: the compact layout keeps that tab
         self.tabs.tabBarClicked.connect(
@@ -260,6 +265,7 @@ class MainWindow(QMainWindow):
         self.tabs.setObjectName("mainTabs")
         self.tabs.setUsesScrollButtons(False)  # a tab that does not fit is a layout bug
         self.tabs.addTab(scrolled(self.tuning), "Tuning")
+        self.tabs.addTab(self.mapping, "Mapping")
         self.tabs.addTab(scrolled(self.connections), "Connections")
         self.tabs.addTab(scrolled(self.log_panel), "Session log")
         self.motion_panel = self._make_motion_panel()
@@ -697,6 +703,7 @@ class MainWindow(QMainWindow):
         self.vehicle.set_vehicle(snap.vehicle)
         # In flight a tuning change is refused or staged (a stale "armed" still counts).
         self.tuning.set_armed(snap.vehicle.armed)
+        self.mapping.refresh(core, snap)  # the same rule; works only while its tab is shown
         self._show_vehicle_status(snap.vehicle, control)
         self._refresh_mode_names(core, snap.vehicle)
         stats = snap.link

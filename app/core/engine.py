@@ -415,6 +415,22 @@ class CockpitCore:
         self.loop.set_centred_axes(device_id, centred)
         self._apply_rc_channels()
 
+    def apply_profile(self, device_id: str, profile: Profile) -> None:
+        """A mapping change from the window (the Mapping tab), applied the way a tuning change
+        is (`Pipeline.update_profile`, from the caller's thread): the device runs with `profile`
+        from its next event; the neutral check's dead zones, the stale check's centred axes and
+        the RC channels of extra roles follow it, as at attach. The window refuses it while the
+        vehicle is armed (app.core.processing.live_edit)."""
+        self.pipeline.update_profile(device_id, profile)
+        self.safety.set_dead_zones(self.pipeline.dead_zones())
+        centred = [code for role, code in profile.role_axes().items() if role in CENTRED_ROLES]
+        self.loop.set_centred_axes(device_id, centred)
+        self._apply_rc_channels()
+        with self._lock:
+            old = self._devices.get(device_id)
+            if old is not None:
+                self._devices[device_id] = replace(old, profile_name=profile.name)
+
     def _apply_rc_channels(self) -> None:
         """The profiles' RC channels for aux / gimbal roles into the link's map (issue 22)."""
         link = self.link

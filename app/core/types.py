@@ -311,6 +311,10 @@ class VehicleState:
     battery_voltage: float | None = None
     battery_remaining: int | None = None  # percent
     accel_body: tuple[float, float, float] | None = None  # specific force m/s², if sent
+    # The gimbal (GIMBAL_DEVICE_ATTITUDE_STATUS): pitch up positive, yaw right of the nose
+    # positive, degrees; None = never heard (issue 22).
+    gimbal_pitch_deg: float | None = None
+    gimbal_yaw_deg: float | None = None
     statustext: tuple[StatusText, ...] = ()
     t_heartbeat_ns: int = 0
     t_attitude_ns: int = 0

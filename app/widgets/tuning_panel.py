@@ -392,6 +392,22 @@ class TuningPanel(QWidget):
             if index >= 0:
                 self.axis.setCurrentIndex(index)
 
+    def reload_profile(self, device_id: str, profile: Profile) -> None:
+        """The device runs with `profile` now (the Mapping tab applied a role or an action):
+        edit that one from now on, so a tuning change never puts an old role back; a staged
+        change keeps its values with the axis's new role."""
+        self._profiles[device_id] = profile
+        for key, cfg in list(self._staged.items()):
+            new = profile.axis(key[1]) if key[0] == device_id else None
+            if new is not None:
+                self._staged[key] = replace(cfg, role=new.role)
+        if self.device_id() == device_id:
+            code = self.axis_code()
+            self._device_chosen()
+            index = self.axis.findData(code) if code is not None else -1
+            if index >= 0:
+                self.axis.setCurrentIndex(index)
+
     def device_id(self) -> str | None:
         data = self.device.currentData()
         return None if data is None else str(data)

@@ -50,8 +50,10 @@ SOURCE_FIELD = {
     "armed": "armed",
     "link": "link_up",
     "battery": "battery_voltage",
+    "gimbal": "gimbal_pitch_deg",
 }
 AUTOMATIC = "first vehicle heard"
+CAPTIONS = {"gimbal": "GIMBAL P / Y"}
 
 
 def _set_text(label: ValueLabel, text: str) -> None:
@@ -74,6 +76,16 @@ def vehicle_words(system_id: int, autopilot: str, mav_type: int, armed: bool) ->
         f"system {system_id} · {autopilot} {mav_type_name(mav_type)} · "
         f"{'ARMED' if armed else 'disarmed'}"
     )
+
+
+def gimbal_text(v: VehicleState) -> str:
+    """The gimbal's pitch / yaw from GIMBAL_DEVICE_ATTITUDE_STATUS ("−30° / +20°", yaw from
+    the nose); "—" when never heard, "?" for a yaw it did not give in a frame we can use."""
+    pitch = getattr(v, "gimbal_pitch_deg", None)
+    if pitch is None:
+        return "—"
+    yaw = getattr(v, "gimbal_yaw_deg", None)
+    return f"{signed(pitch, 0)}° / {'?' if yaw is None else signed(yaw, 0) + '°'}"
 
 
 def age_text(age_s: float | None) -> str:
@@ -114,7 +126,17 @@ class _ChoiceBox(QComboBox):
 
 
 class VehiclePanel(QWidget):
-    FIELDS = ("heading", "altitude", "speed", "climb", "mode", "armed", "link", "battery")
+    FIELDS = (
+        "heading",
+        "altitude",
+        "speed",
+        "climb",
+        "mode",
+        "armed",
+        "link",
+        "battery",
+        "gimbal",
+    )
     vehicle_chosen = Signal(object)  # int system id, or None for the first autopilot heard
 
     def __init__(self, parent: QWidget | None = None) -> None:
@@ -142,7 +164,7 @@ class VehiclePanel(QWidget):
         grid.setHorizontalSpacing(10)
         grid.setVerticalSpacing(2)
         for name in self.FIELDS:
-            caption = QLabel(name.upper())
+            caption = QLabel(CAPTIONS.get(name, name.upper()))
             caption.setObjectName("caption")
             value = ValueLabel("—")  # changes at 60 Hz without a layout pass
             value.setObjectName("bigValue")
@@ -313,6 +335,7 @@ class VehiclePanel(QWidget):
         else:
             battery = f"{v.battery_voltage:.1f} V {v.battery_remaining}%"
         _set_text(self.values["battery"], battery)
+        _set_text(self.values["gimbal"], gimbal_text(v))
         self._show_freshness(v, now)
         self._set_statustext(v.statustext)
 

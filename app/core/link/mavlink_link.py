@@ -96,6 +96,11 @@ ARDUPILOT_STREAMS = (
     (mavlink2.MAV_DATA_STREAM_EXTRA2, 5),
     (mavlink2.MAV_DATA_STREAM_EXTRA3, 2),
 )
+# Messages no stream group carries, asked one by one (MAV_CMD_SET_MESSAGE_INTERVAL, in µs):
+# ArduCopter sends its mount's GIMBAL_DEVICE_ATTITUDE_STATUS only when asked (issue 22).
+ARDUPILOT_MESSAGE_INTERVALS_US = (
+    (mavlink2.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS, 100_000),  # 10 Hz
+)
 # MANUAL_CONTROL target before any vehicle heartbeat (ArduPilot/PX4 default; --target-system
 # when given). The safety authority sends no sticks before a vehicle is known; only direct use
 # of the link does. A target of 0 (broadcast) is never used: a vehicle's id is never 0.
@@ -720,10 +725,27 @@ class MavlinkLink:
         self._emit("heartbeat", state)  # the authority's thread wakes for every vehicle fact
 
     def _request_streams(self) -> None:
-        """Ask an ArduPilot vehicle for its telemetry (REQUEST_DATA_STREAM, as MAVProxy does)."""
+        """Ask an ArduPilot vehicle for its telemetry (REQUEST_DATA_STREAM, as MAVProxy does),
+        and for the messages no stream carries (MAV_CMD_SET_MESSAGE_INTERVAL: the gimbal's
+        attitude). Sent once per vehicle, like the stream requests; the ack is not waited for."""
         for stream, rate_hz in ARDUPILOT_STREAMS:
             msg = self._mav.request_data_stream_encode(
                 self._target[0], self._target[1], stream, rate_hz, 1
+            )
+            self._send_other(msg)
+        for msg_id, interval_us in ARDUPILOT_MESSAGE_INTERVALS_US:
+            msg = self._mav.command_long_encode(
+                self._target[0],
+                self._target[1],
+                mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                0,
+                float(msg_id),
+                float(interval_us),
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
             )
             self._send_other(msg)
 

@@ -6,6 +6,7 @@ state lock and decides which sender to believe."""
 
 from __future__ import annotations
 
+import math
 import re
 import threading
 from collections.abc import Callable
@@ -146,6 +147,49 @@ def _scaled_imu(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
     return {"accel_body": (msg.xacc * g, msg.yacc * g, msg.zacc * g)}
 
 
+GIMBAL_YAW_IN_VEHICLE_FRAME = mavlink2.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+GIMBAL_YAW_IN_EARTH_FRAME = mavlink2.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
+GIMBAL_YAW_LOCK = mavlink2.GIMBAL_DEVICE_FLAGS_YAW_LOCK
+
+
+def gimbal_pitch_yaw(q: Any) -> tuple[float, float] | None:
+    """(pitch, yaw) in degrees from a gimbal attitude quaternion (w, x, y, z; the Tait-Bryan
+    angles of the ZYX order, pitch up positive); None for a quaternion that is no rotation
+    (NaN, or all zero: the gimbal does not know its attitude)."""
+    try:
+        w, x, y, z = (float(c) for c in q)
+    except (TypeError, ValueError):
+        return None
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not math.isfinite(norm) or norm < 1e-6:
+        return None
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    pitch = math.degrees(math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x)))))
+    yaw = math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return pitch, yaw
+
+
+def _gimbal_attitude(msg: Any, state: VehicleState, now: int) -> dict[str, Any]:
+    """GIMBAL_DEVICE_ATTITUDE_STATUS: the gimbal's pitch and its yaw from the vehicle's nose.
+    Its yaw is in the vehicle frame when the flags say so (or, older gimbals, without
+    YAW_LOCK); in the earth frame it is turned into the vehicle frame with the vehicle's own
+    yaw (ATTITUDE), and left out while that is not known."""
+    angles = gimbal_pitch_yaw(msg.q)
+    if angles is None:
+        return {}
+    pitch, yaw = angles
+    flags = int(msg.flags)
+    earth = bool(flags & GIMBAL_YAW_IN_EARTH_FRAME) or (
+        not flags & GIMBAL_YAW_IN_VEHICLE_FRAME and bool(flags & GIMBAL_YAW_LOCK)
+    )
+    if not earth:
+        return {"gimbal_pitch_deg": pitch, "gimbal_yaw_deg": yaw}
+    if not state.t_attitude_ns:
+        return {"gimbal_pitch_deg": pitch}
+    relative = (yaw - math.degrees(state.yaw) + 180.0) % 360.0 - 180.0
+    return {"gimbal_pitch_deg": pitch, "gimbal_yaw_deg": relative}
+
+
 # Message type -> the snapshot fields it changes. HEARTBEAT, STATUSTEXT and COMMAND_ACK are
 # handled by the link itself (vehicle identity, text history, command answers).
 STATE_UPDATES: dict[str, Callable[[Any, VehicleState, int], dict[str, Any]]] = {
@@ -156,6 +200,7 @@ STATE_UPDATES: dict[str, Callable[[Any, VehicleState, int], dict[str, Any]]] = {
     "SYS_STATUS": _sys_status,
     "HIGHRES_IMU": _highres_imu,
     "SCALED_IMU": _scaled_imu,
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": _gimbal_attitude,
 }
 
 

@@ -7,7 +7,10 @@
 - "degree": it changes how much, not which way — dead zones, the filter (its type and
   constants: smoothing only), expo. Staged while armed and applied with an explicit Apply;
 - "none": nothing the pipeline would do differently.
-It returns the kind and the change in words ("invert off → on"). Pure; imports no Qt. The
+It returns the kind and the change in words ("invert off → on"). `classify_binding` does the
+same for what a button, hat direction or detent does (the Mapping tab): any change of its
+action is structural, it re-assigns the control. `armed_refusal` is the words a refused change
+is answered with, the same on both tabs. Pure; imports no Qt. The
 window decides nothing with it alone: "armed" is the vehicle's heartbeat (a stale "armed" counts
 as armed), and disarmed every change is live as before.
 """
@@ -16,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from app.core.processing.profiles import AxisConfig
+from app.core.processing.profiles import AxisConfig, ButtonConfig
 
 STRUCTURAL = "structural"
 DEGREE = "degree"
@@ -76,3 +79,42 @@ def classify(before: AxisConfig, after: AxisConfig) -> LiveEdit:
     if degree:
         return LiveEdit(DEGREE, tuple(degree))
     return LiveEdit(NONE, ())
+
+
+def binding_words(binding: ButtonConfig | None) -> str:
+    """What a button does, in words: "none", "engage", "mode LOITER", "servo 9 → 1900 µs",
+    "aux_toggle aux3 (-1, 1)", with its trigger when not a press ("rtl on hold 0.5 s")."""
+    if binding is None:
+        return "none"
+    if binding.action == "mode":
+        words = f"mode {binding.mode}"
+    elif binding.action == "servo":
+        words = f"servo {binding.channel} → {binding.pwm} µs"
+    elif binding.action == "aux_toggle":
+        words = f"aux_toggle {binding.aux} ({', '.join(f'{v:g}' for v in binding.values)})"
+    else:
+        words = binding.action
+    if binding.on == "release":
+        words += " on release"
+    elif binding.on == "hold":
+        words += f" on hold {binding.hold_s:g} s"
+    elif binding.on == "repeat":
+        words += f" repeating every {binding.repeat_s:g} s"
+    return words
+
+
+def classify_binding(
+    name: str, before: ButtonConfig | None, after: ButtonConfig | None
+) -> LiveEdit:
+    """A change of what control `name` does: structural (it re-assigns the control), or none."""
+    if before == after:
+        return LiveEdit(NONE, ())
+    return LiveEdit(STRUCTURAL, (f"{name} {binding_words(before)} → {binding_words(after)}",))
+
+
+def armed_refusal(edit: LiveEdit) -> str:
+    """The answer to a structural change while the vehicle is armed (Tuning and Mapping)."""
+    return (
+        f"Refused while the vehicle is armed: {edit.words} can reverse, remove or re-assign "
+        "this control in flight. Land and disarm first."
+    )

@@ -469,6 +469,33 @@ class Pipeline:
         device.profile = device.profile.with_axis(code, config)
         self._rebind()
 
+    def update_profile(self, device_id: str, profile: Profile) -> None:
+        """Apply a mapping change at once (the Mapping tab: roles, button actions, layers): the
+        axes whose settings changed are rebuilt as `update_axis_config` does, the buttons' side
+        is built anew from `profile` (keys held now stay held, their bits set; a binding taken
+        at a press is not carried over, so a held button fires nothing on its release). The
+        device keeps its place in the mixer's order."""
+        device = self._devices[device_id]
+        chains = dict(device.chains)
+        for code, axis in device.info.axes.items():
+            config = profile.axes.get(code) or AxisConfig()
+            old = chains[code]
+            if config != (device.profile.axes.get(code) or AxisConfig()):
+                chains[code] = old.rebuilt(axis, config)
+                self._holding.discard(old)
+                self._settling.discard(old)
+        old_controls = device.controls
+        controls = DeviceControls(profile, device.info.buttons, device.info.axes)
+        controls.down = set(old_controls.down)
+        controls.hat_state = {hat: list(xy) for hat, xy in old_controls.hat_state.items()}
+        for code in controls.down:
+            controls.mask |= controls.bits.get(code, 0)
+        device.chains = chains
+        device.controls = controls
+        device.watched = frozenset(controls.hat_limits) | frozenset(controls.detents)
+        device.profile = profile
+        self._rebind()
+
     def _rebind(self) -> None:
         views = [d.mixer_view() for d in self._devices.values()]
         role_map = resolve_roles(views, self._preferred)
