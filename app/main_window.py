@@ -68,7 +68,7 @@ from app.widgets.state_banner import (
 from app.widgets.stick_view import StickView
 from app.widgets.vehicle_panel import VehiclePanel
 from app.window_alarm import WindowAlarm
-from app.window_layout import NO_MOTION_TEXT, WindowLayout, group, scrolled
+from app.window_layout import MAPPING_TAB, NO_MOTION_TEXT, WindowLayout, group, scrolled
 
 # Names other modules and tests import from here.
 __all__ = ["DEMO_MODE_TEXT", "NO_MOTION_TEXT", "MainWindow", "StartOptions"]
@@ -265,7 +265,7 @@ class MainWindow(QMainWindow):
         self.tabs.setObjectName("mainTabs")
         self.tabs.setUsesScrollButtons(False)  # a tab that does not fit is a layout bug
         self.tabs.addTab(scrolled(self.tuning), "Tuning")
-        self.tabs.addTab(self.mapping, "Mapping")
+        self.tabs.addTab(self.mapping, MAPPING_TAB)
         self.tabs.addTab(scrolled(self.connections), "Connections")
         self.tabs.addTab(scrolled(self.log_panel), "Session log")
         self.motion_panel = self._make_motion_panel()

@@ -26,6 +26,7 @@ from PySide6.QtWidgets import (
 if TYPE_CHECKING:
     from app.main_window import MainWindow
 
+MAPPING_TAB = "Mapping"
 NO_MOTION_TEXT = "No motion platform configured — set one in Connections."
 
 
@@ -138,6 +139,10 @@ class WindowLayout:
             box.style().unpolish(box)
             box.style().polish(box)
         self.columns[1].removeWidget(w.tabs)
+        mapping = getattr(w, "mapping", None)
+        for tabs in (w.side_tabs, w.tabs):
+            if mapping is not None and tabs.indexOf(mapping) >= 0:
+                tabs.removeTab(tabs.indexOf(mapping))
         w.vehicle.set_compact(compact)
         for page in w.tabs.findChildren(VerticalScroll):
             page.set_respect_width(not compact)
@@ -146,6 +151,9 @@ class WindowLayout:
             w.side_tabs.addTab(w.controls_group, "Controls")
             w.side_tabs.addTab(w.devices_group, "Devices")
             w.side_tabs.addTab(w.link_group, "Link")
+            if mapping is not None:
+                # The right column's tab bar is full at 1024x600: the Mapping tab sits here.
+                w.side_tabs.addTab(mapping, MAPPING_TAB)
             w.tabs.insertTab(0, w.vehicle_group, "Vehicle")
             w.tabs.insertTab(1, w.plot_group, "Plot")
             self.compact_split.addWidget(w.tabs)
@@ -164,6 +172,11 @@ class WindowLayout:
             centre.addWidget(w.tabs, 3)
             right.addWidget(w.vehicle_group, 4)
             right.addWidget(w.link_group, 1)
+            if mapping is not None:
+                after = next(
+                    i for i in range(w.tabs.count()) if w.tabs.widget(i).isAncestorOf(w.tuning)
+                )
+                w.tabs.insertTab(after + 1, mapping, MAPPING_TAB)
             for box in groups:
                 box.show()
         if current is not None and w.tabs.indexOf(current) >= 0:
@@ -179,18 +192,24 @@ class WindowLayout:
                 return
 
     def select_tab(self, name: str) -> bool:
-        """Show the tab whose title is `name` (case-insensitive); False when there is none."""
-        tabs = self.w.tabs
-        for index in range(tabs.count()):
-            if tabs.tabText(index).lower() == name.strip().lower():
-                tabs.setCurrentIndex(index)
-                self.tab_chosen = True
-                return True
+        """Show the tab whose title is `name` (case-insensitive); False when there is none. The
+        Mapping tab is in the left column's tabs in the compact layout."""
+        for tabs in (self.w.tabs, self.w.side_tabs):
+            for index in range(tabs.count()):
+                if tabs.tabText(index).lower() == name.strip().lower():
+                    tabs.setCurrentIndex(index)
+                    self.tab_chosen = True
+                    return True
         return False
 
     def tab_names(self) -> list[str]:
         tabs = self.w.tabs
-        return [tabs.tabText(i) for i in range(tabs.count())]
+        names = [tabs.tabText(i) for i in range(tabs.count())]
+        side = self.w.side_tabs
+        mapping = getattr(self.w, "mapping", None)
+        if mapping is not None and side.indexOf(mapping) >= 0:
+            names.append(side.tabText(side.indexOf(mapping)))
+        return names
 
     def motion_tab(self, panel: QWidget) -> QStackedWidget:
         """Page 0 says why there is no live motion data (none configured, or it failed to

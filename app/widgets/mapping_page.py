@@ -121,7 +121,7 @@ class MappingPage(QWidget):
         self._loading = False
         self.conflicts: list[mapping.Conflict] = []
 
-        self.follow = QCheckBox("Select the control I press or move")
+        self.follow = QCheckBox("Select what I press or move")
         self.follow.setChecked(True)
         self.follow.setToolTip(TIPS["follow"])
         self.table = QTableWidget(0, len(COLUMNS))
@@ -207,11 +207,11 @@ class MappingPage(QWidget):
         editor.addWidget(self.params, 2, 0, 1, 5)
         editor.setColumnStretch(3, 1)
         bottom = QHBoxLayout()
-        bottom.addWidget(self.follow)
         bottom.addStretch(1)
         bottom.addWidget(self.revert_button)
         bottom.addWidget(self.save_button)
         layout = QVBoxLayout(self)
+        layout.addWidget(self.follow)
         layout.addWidget(self.table, 1)
         layout.addWidget(self.conflict_label)
         layout.addLayout(editor)
@@ -641,7 +641,7 @@ class MappingPage(QWidget):
             return
         candidate = mapping.apply_edits(shown, [edit])
         change = mapping.change_words(running, candidate)
-        if self._armed and change.kind == STRUCTURAL:
+        if self._armed_now() and change.kind == STRUCTURAL:
             self.set_message(armed_refusal(change))
             return
         problems = mapping.validate(candidate, self._where(candidate))
@@ -671,6 +671,13 @@ class MappingPage(QWidget):
         self.profile_applied.emit(device_id, candidate)
         self.set_message(f"Applied: {change.words}. Save profile keeps it.")
         self._rebuild_now()
+
+    def _armed_now(self) -> bool:
+        """Armed as the last refresh saw it, or as the core's vehicle says at this click (the
+        vehicle may have armed since the last refresh)."""
+        snapshot = getattr(self._core, "snapshot", None)
+        live = bool(snapshot().vehicle.armed) if callable(snapshot) else False
+        return self._armed or live
 
     def _rebuild_now(self) -> None:
         self._table_key = ()

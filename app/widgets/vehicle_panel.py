@@ -79,13 +79,14 @@ def vehicle_words(system_id: int, autopilot: str, mav_type: int, armed: bool) ->
 
 
 def gimbal_text(v: VehicleState) -> str:
-    """The gimbal's pitch / yaw from GIMBAL_DEVICE_ATTITUDE_STATUS ("−30° / +20°", yaw from
-    the nose); "—" when never heard, "?" for a yaw it did not give in a frame we can use."""
+    """The gimbal's pitch and yaw from GIMBAL_DEVICE_ATTITUDE_STATUS, whole degrees ("-30° 20°":
+    pitch up positive, yaw right of the nose positive; short, so the compact grid's column
+    keeps its width); "—" when never heard, "?" for a yaw not given in a frame we can use."""
     pitch = getattr(v, "gimbal_pitch_deg", None)
     if pitch is None:
         return "—"
     yaw = getattr(v, "gimbal_yaw_deg", None)
-    return f"{signed(pitch, 0)}° / {'?' if yaw is None else signed(yaw, 0) + '°'}"
+    return f"{round(pitch)}° {'?' if yaw is None else f'{round(yaw)}°'}"
 
 
 def age_text(age_s: float | None) -> str:
