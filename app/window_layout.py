@@ -127,6 +127,8 @@ class WindowLayout:
             w.link_group,
         )
         current = w.tabs.currentWidget()
+        if w.side_tabs.currentWidget() is getattr(w, "mapping", None):
+            current = w.side_tabs.currentWidget()  # compact to wide: Mapping stays shown
         for box in groups:
             for tabs in (w.side_tabs, w.tabs):
                 index = tabs.indexOf(box)
@@ -162,6 +164,9 @@ class WindowLayout:
             self.compact_split.setSizes([370, 630])
             if not self.tab_chosen:
                 current = w.vehicle_group  # the horizon first, not the tuning form
+            elif mapping is not None and current is mapping:
+                w.side_tabs.setCurrentWidget(mapping)  # the Mapping tab is on this side
+                current = w.vehicle_group
         else:
             left, centre, right = self.columns
             # A third for the device list (a stick, a throttle and pedals show at 1440x900),

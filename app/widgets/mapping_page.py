@@ -21,7 +21,7 @@ import time
 from typing import Any
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QBrush, QColor, QFont
+from PySide6.QtGui import QBrush, QColor, QFont, QResizeEvent
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QCheckBox,
@@ -63,7 +63,8 @@ CONTROL, LIVE, DOES, LAYER2, LAYER3, BIT = range(len(COLUMNS))
 CONFLICT_LINES = 2  # conflicts listed under the table; the rest in its tooltip
 PRESSED_COLOUR = QColor(64, 196, 255, 110)
 CONFLICT_COLOURS = {True: QColor(255, 80, 80, 120), False: QColor(255, 170, 0, 100)}
-MESSAGE_LINES = 3
+MESSAGE_LINES = 2
+KEEP = "(as now)"  # the choice that keeps a button driving a role with another
 NEEDS = {
     "mode": "the flight mode's name",
     "servo": "the servo output and its pulse",
@@ -190,9 +191,9 @@ class MappingPage(QWidget):
         self.revert_button = QPushButton("Revert")
         self.revert_button.setToolTip(TIPS["revert"])
         self.revert_button.clicked.connect(self.revert)
-        self.conflict_label = QLabel("")
+        # Two lines kept for it (the rest in its tooltip): at 1024x600 the table needs the room.
+        self.conflict_label = MessageLabel(2)
         self.conflict_label.setObjectName("mappingConflicts")
-        self.conflict_label.setWordWrap(True)
         self.message = MessageLabel(MESSAGE_LINES)
         self.message.setObjectName("mappingMessage")
 
@@ -380,11 +381,19 @@ class MappingPage(QWidget):
             self.conflicts[0],
         )
         roles = ", ".join(c.role for c in self.conflicts)
-        text = f"⚠ Claimed twice: {roles} (marked rows; hover for all)\n{chosen.text}"
+        text = f"⚠ Claimed twice: {roles}. {chosen.text}"
+        width = self.conflict_label.width()
+        if width > 50:  # what its two lines hold (a word-wrap's slack kept), the rest elided
+            metrics = self.conflict_label.fontMetrics()
+            text = metrics.elidedText(text, Qt.TextElideMode.ElideRight, int(width * 1.8))
         if self.conflict_label.text() != text:
             self.conflict_label.setText(text)
         self.conflict_label.setToolTip("\n".join(lines))
         self.conflict_label.setVisible(True)
+
+    def resizeEvent(self, event: QResizeEvent) -> None:
+        super().resizeEvent(event)
+        self._show_conflicts()
 
     def conflict_lines(self) -> list[str]:
         return [c.text for c in self.conflicts]
@@ -530,11 +539,20 @@ class MappingPage(QWidget):
     def _fill_choice(self, control: Control, profile: Profile) -> None:
         """The form shows what the control does now in the chosen map."""
         self._loading = True
+        keep = self.choice.findData(KEEP)
+        if keep >= 0:
+            self.choice.removeItem(keep)
         if control.is_button:
             layer = self._layer()
             buttons = profile.buttons if layer == 0 else profile.layers[layer - 1].buttons
             binding = buttons.get(control.code)
             current = binding.action if binding is not None else NO_ACTION
+            driven = mapping.binding_of(profile, control, layer)
+            if binding is None and driven.role:
+                # It drives a role with another button (button_axes): that is kept unless an
+                # action (or none) is chosen for it.
+                self.choice.insertItem(0, f"as now: {driven.text}", KEEP)
+                current = KEEP
             if binding is not None:
                 if binding.mode:
                     self.mode_name.setText(binding.mode)
@@ -625,6 +643,9 @@ class MappingPage(QWidget):
             self.set_message(f"{control.name}: {fixed}.")
             return
         layer = self._layer() if control.is_button else 0
+        if self.choice.currentData() == KEEP:
+            self.set_message("No change: the control already does that.")
+            return
         try:
             if control.is_button:
                 buttons = shown.buttons if layer == 0 else shown.layers[layer - 1].buttons

@@ -128,6 +128,16 @@ def test_the_x52_recordings_controls_are_listed_with_its_hat_and_mask(qtbot, sto
     assert texts(widget, "x52", hat_button(0, "UP"), True)[LIVE] == "pressed"
     selected = widget.selected()
     assert selected is not None and selected.code == hat_button(0, "UP")
+    assert widget.choice.currentText() == "as now: gimbal_pitch + (with HAT0_DOWN)"
+    widget.apply_button.click()
+    assert widget.message.text() == "No change: the control already does that."
+    # An action for one of the pair ends the pair (both buttons), and says so.
+    assert widget.choose("camera_trigger")
+    widget.apply_button.click()
+    assert "HAT0_UP / HAT0_DOWN no longer drive gimbal_pitch" in widget.message.text()
+    running = core.pipeline.profile("x52")
+    assert [a.role for a in running.button_axes] == ["gimbal_yaw"]
+    assert running.buttons[hat_button(0, "UP")].action == "camera_trigger"
 
 
 def test_pressing_a_button_selects_its_row(page):
@@ -194,7 +204,8 @@ def test_one_role_on_two_devices_marks_both_rows_and_says_which_is_used(page):
         "yaw: Motion Cockpit Demo Stick ABS_RZ and Motion Cockpit Demo Pedals ABS_RUDDER — "
         "Motion Cockpit Demo Pedals's is used"
     )
-    assert line in widget.conflict_label.text() and widget.conflict_label.isVisible()
+    assert widget.conflict_label.text().startswith("⚠ Claimed twice: yaw. yaw: Motion Cockpit")
+    assert line in widget.conflict_label.toolTip() and widget.conflict_label.isVisible()
     # Moving the stick's twist to another role ends the conflict.
     widget.select("stick", ABS_RZ, False)
     widget.choose("aux1")
