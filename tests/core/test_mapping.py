@@ -176,3 +176,35 @@ def test_hat_directions_follow_the_pipelines_rule(x52):
     assert mapping.hat_directions_down(info, up_right, frozenset({0})) == {
         hat_button(0, "UP_RIGHT")
     }
+
+
+def test_layers_per_control_and_the_estop_stays_in_the_base_map(store, tmp_path):
+    import json
+
+    from app.core.processing.profiles import load_profile
+
+    document = json.loads((ROOT / "profiles" / "demo-stick.json").read_text(encoding="utf-8"))
+    document["layers"] = [
+        {"name": "shift", "button": "BTN_PINKIE", "buttons": {"BTN_TRIGGER": {"action": "rtl"}}}
+    ]
+    del document["buttons"]["BTN_PINKIE"]
+    path = tmp_path / "layered.json"
+    path.write_text(json.dumps(document), encoding="utf-8")
+    profile = load_profile(path)
+    controls = {c.name: c for c in mapping.controls_of("stick", DEMO_STICK, profile)}
+    trigger, thumb = controls["BTN_TRIGGER"], controls["BTN_THUMB"]
+    assert mapping.layer_names(profile) == ["base", "shift"]
+    assert mapping.binding_of(profile, trigger, 1).text == "rtl"
+    assert mapping.binding_of(profile, thumb, 1).text == "= base"
+    pinkie = mapping.binding_of(profile, controls["BTN_PINKIE"])
+    assert pinkie.text == "layer shift (held)" and pinkie.fixed == mapping.LAYER_FIXED
+    # A layer binding changes that layer only; an e-stop in a layer is the parser's refusal.
+    changed = mapping.with_binding(profile, thumb.code, 1, ButtonConfig("land"))
+    assert changed.layers[0].buttons[thumb.code].action == "land"
+    assert thumb.code not in changed.buttons
+    assert mapping.change_words(profile, changed).changes == ("BTN_THUMB (shift) none → land",)
+    estop = mapping.with_binding(profile, thumb.code, 1, ButtonConfig("estop"))
+    assert mapping.validate(estop, "f.json") == [
+        "f.json: layers[0].buttons.BTN_THUMB: an e-stop belongs in the base buttons (the same "
+        "in every layer)"
+    ]

@@ -282,3 +282,38 @@ def test_a_change_while_armed_is_refused_with_the_reason_and_nothing_is_written(
     widget.apply_button.click()
     assert core.pipeline.profile("stick").buttons[TRIGGER].action == "rtl"
     assert widget.table.item(widget.row_of("stick", TRIGGER, True), CONTROL).text() == "BTN_TRIGGER"
+
+
+def test_a_layers_binding_is_shown_and_changed_in_that_layer_only(qtbot, store):
+    import json
+
+    from app.widgets.mapping_page import LAYER2
+
+    document = json.loads((ROOT / "profiles" / "demo-stick.json").read_text(encoding="utf-8"))
+    document["layers"] = [
+        {"name": "shift", "button": "BTN_PINKIE", "buttons": {"BTN_TRIGGER": {"action": "rtl"}}}
+    ]
+    del document["buttons"]["BTN_PINKIE"]
+    store.user_dir.mkdir(parents=True)
+    (store.user_dir / "demo-stick.json").write_text(json.dumps(document), encoding="utf-8")
+    store.reload()
+    core = PageCore(store)
+    core.attach("stick", DEMO_STICK)
+    widget = MappingPage()
+    qtbot.addWidget(widget)
+    widget.show()
+    widget.refresh(core, core.snapshot())
+    thumb = button_code("BTN_THUMB")
+    assert texts(widget, "stick", TRIGGER, True)[LAYER2] == "shift: rtl"
+    assert texts(widget, "stick", thumb, True)[LAYER2] == "shift: = base"
+    pinkie = texts(widget, "stick", button_code("BTN_PINKIE"), True)
+    assert pinkie[DOES] == "layer shift (held) (fixed)"
+    widget.select("stick", thumb, True)
+    widget.layer_box.setCurrentIndex(widget.layer_box.findText("shift"))
+    assert widget.choose("land")
+    widget.apply_button.click()
+    running = core.pipeline.profile("stick")
+    assert running.layers[0].buttons[thumb].action == "land" and thumb not in running.buttons
+    refresh(widget, core)
+    assert texts(widget, "stick", thumb, True)[LAYER2] == "shift: land"
+    assert texts(widget, "stick", thumb, True)[DOES] == "none"

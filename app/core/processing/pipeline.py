@@ -487,7 +487,9 @@ class Pipeline:
         old_controls = device.controls
         controls = DeviceControls(profile, device.info.buttons, device.info.axes)
         controls.down = set(old_controls.down)
-        controls.hat_state = {hat: list(xy) for hat, xy in old_controls.hat_state.items()}
+        # Copied in one C call first: the input thread may add a hat meanwhile.
+        hats = dict(old_controls.hat_state)
+        controls.hat_state = {hat: list(xy) for hat, xy in hats.items()}
         for code in controls.down:
             controls.mask |= controls.bits.get(code, 0)
         device.chains = chains
