@@ -105,7 +105,7 @@ def add_gui_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--tab",
         metavar="NAME",
-        help="open with this tab shown: Tuning, Connections, 'Session log' or Motion "
+        help="open with this tab shown: Tuning, Mapping, Connections, 'Session log' or Motion "
         "(handy with --screenshot)",
     )
     group.add_argument(

@@ -118,6 +118,7 @@ class MappingPage(QWidget):
         self._infos: dict[str, Any] = {}
         self._names: dict[str, str] = {}
         self._table_key: tuple = ()
+        self._lit: dict[int, bool] = {}  # row -> its Live cell is lit (pressed)
         self._next_live = 0.0
         self._loading = False
         self.conflicts: list[mapping.Conflict] = []
@@ -135,8 +136,10 @@ class MappingPage(QWidget):
         self.table.setWordWrap(False)
         self.table.setMinimumHeight(120)
         header = self.table.horizontalHeader()
+        # Widths are set when the rows are built (never per value: with ResizeToContents every
+        # Live value's setText measured every row again, about 1 ms a change).
         for column in range(len(COLUMNS)):
-            mode = QHeaderView.ResizeMode.ResizeToContents
+            mode = QHeaderView.ResizeMode.Fixed
             if column == DOES:
                 mode = QHeaderView.ResizeMode.Stretch
             header.setSectionResizeMode(column, mode)
@@ -303,6 +306,11 @@ class MappingPage(QWidget):
         self.table.clearSpans()
         self._controls = rows
         self._row_of = {c.key: r for r, c in enumerate(rows) if c is not None}
+        self._lit = {}
+        for row in range(len(rows)):
+            item = self.table.item(row, LIVE)
+            if item is not None:
+                item.setBackground(QBrush())
         self.table.setRowCount(len(rows))
         has_layers = [False, False]
         device_index = -1
@@ -340,12 +348,33 @@ class MappingPage(QWidget):
             )
         self.table.setColumnHidden(LAYER2, not has_layers[0])
         self.table.setColumnHidden(LAYER3, not has_layers[1])
+        self._fit_columns(rows)
         self._loading = False
         self._show_conflicts()
         if selected is not None and selected.key in self._row_of:
             self.select(*selected.key, scroll=False)
         else:
             self._show_editor(self.selected())
+
+    def _fit_columns(self, rows: list[Control | None]) -> None:
+        """Each fixed column as wide as its widest text (the Live column as its widest value
+        can be), measured once per rebuild; the Does column takes the rest."""
+        metrics = self.table.fontMetrics()
+        pad = 18
+        header = self.table.horizontalHeader()
+        widest = {CONTROL: 0, LAYER2: 0, LAYER3: 0, BIT: 0}
+        for row, control in enumerate(rows):
+            if control is None:
+                continue
+            for column in widest:
+                item = self.table.item(row, column)
+                if item is not None and item.text():
+                    widest[column] = max(widest[column], metrics.horizontalAdvance(item.text()))
+        widest[LIVE] = metrics.horizontalAdvance("-32768  +1.00")
+        for column, width in widest.items():
+            need = max(width + pad, header.sectionSizeFromContents(column).width())
+            if header.sectionSize(column) != need:
+                header.resizeSection(column, need)
 
     def _heading_row(self, row: int, device_id: str) -> None:
         """A device's name across the row, above its controls (not selectable)."""
@@ -399,8 +428,14 @@ class MappingPage(QWidget):
         return [c.text for c in self.conflicts]
 
     def _show_live(self, snap: Any, held: dict[str, frozenset[int]]) -> None:
+        """The Live column of the rows on screen only (a scrolled-to row is filled at the next
+        update, 1/15 s later): the refresh holds the GIL the input thread needs."""
         raws: dict[str, dict[int, int]] = {}
-        for row, control in enumerate(self._controls):
+        first = max(0, self.table.rowAt(0))
+        last = self.table.rowAt(self.table.viewport().height() - 1)
+        last = len(self._controls) - 1 if last < 0 else last
+        for row in range(first, min(last, len(self._controls) - 1) + 1):
+            control = self._controls[row]
             if control is None:
                 continue
             per_axis = snap.axes.get(control.device_id)
@@ -418,9 +453,9 @@ class MappingPage(QWidget):
                 pressed = control.code in held.get(control.device_id, frozenset())
                 text = "pressed" if pressed else "·"
             _set(item, text)
-            lit = QBrush(PRESSED_COLOUR) if pressed else QBrush()
-            if item.background() != lit:
-                item.setBackground(lit)
+            if self._lit.get(row, False) != pressed:
+                self._lit[row] = pressed
+                item.setBackground(QBrush(PRESSED_COLOUR) if pressed else QBrush())
 
     def _virtual_down(self, control: Control, per_axis: dict, raws: dict) -> bool:
         """A hat direction or a detent: down as the pipeline decides it from its axis."""
