@@ -746,6 +746,7 @@ class MainWindow(QMainWindow):
         link = getattr(core, "link", None)
         names = getattr(link, "mode_names", None)
         self.connections.set_mode_names(list(names()) if callable(names) else [])
+        self.mapping.set_mode_names(list(names()) if callable(names) else [])
 
     # ------------------------------------------------------------------ the authority's view
     def _core_alive(self, core: Any) -> bool:

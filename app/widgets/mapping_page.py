@@ -20,12 +20,13 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import QStringListModel, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QResizeEvent
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QCheckBox,
     QComboBox,
+    QCompleter,
     QGridLayout,
     QHBoxLayout,
     QHeaderView,
@@ -159,6 +160,11 @@ class MappingPage(QWidget):
         self.choice.currentIndexChanged.connect(self._show_params)
         self.mode_name = QLineEdit()
         self.mode_name.setPlaceholderText("LOITER")
+        self.mode_name.setToolTip("The flight mode's name, as the autopilot names it")
+        self._mode_names = QStringListModel(self)
+        completer = QCompleter(self._mode_names, self)
+        completer.setCaseSensitivity(Qt.CaseSensitivity.CaseInsensitive)
+        self.mode_name.setCompleter(completer)
         self.servo_channel = QSpinBox()
         self.servo_channel.setRange(1, 16)
         self.servo_channel.setPrefix("output ")
@@ -236,6 +242,11 @@ class MappingPage(QWidget):
         self._row_of = {}
         self.table.setRowCount(0)
         self._show_editor(None)
+
+    def set_mode_names(self, names: list[str]) -> None:
+        """The vehicle's flight-mode names (the link's tables), offered while typing one."""
+        if self._mode_names.stringList() != list(names):
+            self._mode_names.setStringList(list(names))
 
     def set_armed(self, armed: bool) -> None:
         self._armed = armed

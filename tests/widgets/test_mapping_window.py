@@ -52,6 +52,9 @@ def test_the_gimbal_panel_value_says_never_heard_its_angles_and_when_stale(qtbot
     )
     panel.set_vehicle(heard, now)
     assert panel.text_of("gimbal") == "-30° 20°" and "gimbal" not in panel.stale_values()
+    pitch_only = VehicleState(gimbal_pitch_deg=-10.0, t_heard={"gimbal_pitch_deg": now})
+    panel.set_vehicle(pitch_only, now)
+    assert panel.text_of("gimbal") == "-10° ?"  # an earth-framed yaw, no heading yet
     panel.set_vehicle(heard, now + 3_000_000_000)
     assert "gimbal" in panel.stale_values()
     assert "gimbal" in panel.stale_label.text() and "last heard 3 s ago" in panel.stale_label.text()
@@ -91,3 +94,13 @@ def test_mapping_in_the_window_is_refused_armed_and_runs_in_the_core_disarmed(co
     qtbot.waitUntil(lambda: "aux1" in core.pipeline.role_sources(), timeout=3000)
     # The Tuning tab edits the profile that runs now: a tuning change keeps the new role.
     assert w.tuning.profile(stick).axes[ABS_RZ].role == "aux1"
+
+
+def test_the_mode_name_is_completed_from_the_vehicles_modes(cockpit, qtbot):
+    w = cockpit()
+    qtbot.waitUntil(lambda: w.core.snapshot().vehicle.autopilot != "unknown", timeout=8000)
+    names = list(w.core.link.mode_names())
+    assert names
+    qtbot.waitUntil(lambda: w.mapping.mode_name.completer().model().rowCount() > 0, timeout=3000)
+    model = w.mapping.mode_name.completer().model()
+    assert [model.index(i, 0).data() for i in range(model.rowCount())] == names
