@@ -158,9 +158,16 @@ class MavlinkLink:
         self._signing_key = signing_key
         # A serial link is a radio until proven otherwise: an automatic rate cap fits a budget.
         self.budget_bytes_per_s = radio_budget(baud) if is_serial(url) else None
+        # The automatic cap counts the largest datagram seen so far: a frame with fields the
+        # count did not have (MANUAL_CONTROL's aux1-6 with enabled_extensions, RC channels
+        # above 8) refits it on the spot (`_count_datagram`), so the budget stays true.
+        self._budget_policy = policy if policy.rate_cap_hz is None else None
+        self._budget_shapes: dict[tuple[str, ...], int] = {}
+        self.budget_frame_bytes = 0
         if policy.rate_cap_hz is None:
             if self.budget_bytes_per_s is not None:
-                policy = fit_to_budget(policy, self.budget_bytes_per_s, self._frame_bytes())
+                self.budget_frame_bytes = self._frame_bytes()
+                policy = fit_to_budget(policy, self.budget_bytes_per_s, self.budget_frame_bytes)
             else:
                 policy = replace(policy, rate_cap_hz=DEFAULT_RATE_CAP_HZ)
         self.policy = policy
@@ -246,6 +253,40 @@ class MavlinkLink:
             msg = mav.rc_channels_override_encode(255, 255, *chans)
         return len(msg.pack(mav)) + (13 if self._signing_key is not None else 0)
 
+    def _datagram_bytes(self, p: dict[str, int]) -> int:
+        """Bytes of the largest datagram with the fields of payload `p` (every field that is
+        there at a non-zero value: MAVLink 2 trims only trailing zeros), signature included."""
+        mav = mavlink2.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
+        if self.protocol == MANUAL_CONTROL:
+            full = {key: (0xFFFF if key.startswith("buttons") else 1000) for key in p}
+            full["enabled_extensions"] = p.get("enabled_extensions", 0) or 0
+            msg = encode_manual_control(mav, 255, full)
+        else:
+            chans = [2000 if f"ch{n}" in p else 0 for n in range(1, 19)]
+            msg = mav.rc_channels_override_encode(255, 255, *chans)
+        return len(msg.pack(mav)) + (13 if self._signing_key is not None else 0)
+
+    def _count_datagram(self, p: dict[str, int]) -> None:
+        """On an automatic radio budget: a payload with fields not counted before (aux values,
+        buttons2, higher RC channels) whose datagram is bigger refits the cap to it."""
+        shape = tuple(p)
+        if shape in self._budget_shapes:
+            return
+        size = self._datagram_bytes(p)
+        self._budget_shapes[shape] = size
+        if size <= self.budget_frame_bytes or self._budget_policy is None:
+            return
+        assert self.budget_bytes_per_s is not None
+        policy = fit_to_budget(self._budget_policy, self.budget_bytes_per_s, size)
+        with self._cond:
+            self.budget_frame_bytes = size
+            self.policy = policy
+            self._schedule.retune(policy)
+        log.info(
+            "radio budget: stick datagrams now %d bytes (extension fields), rate cap %.0f Hz",
+            size, policy.rate_cap_hz,
+        )
+
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> MavlinkLink:
         """Open the connection and start the threads. Raises LinkError / OSError."""
@@ -325,6 +366,8 @@ class MavlinkLink:
         reaches a vehicle the operator did not engage with, whatever the caller saw last."""
         now = time.monotonic_ns()
         key = self._wire_key(frame)
+        if self.budget_frame_bytes:
+            self._count_datagram(key[2])
         with self._cond:
             # Checked under _cond: a vehicle change bumps the epoch and stops the schedule under
             # it too, so a frame either is refused here or its generation is already stale.

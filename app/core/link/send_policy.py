@@ -102,6 +102,16 @@ class SendSchedule:
         self.last_key: object = None
         self.pending_key: object = None
 
+    def retune(self, policy: SendPolicy) -> None:
+        """Take a new cap / keepalive / fixed rate (the radio budget refitted to bigger
+        datagrams); what is pending and what was sent stay."""
+        self.policy = policy
+        self.cap_ns = int(1e9 / (policy.rate_cap_hz or DEFAULT_RATE_CAP_HZ))
+        self.keepalive_ns = int(1e9 / policy.keepalive_hz) if policy.keepalive_hz else 0
+        self.fixed_ns = int(1e9 / policy.fixed_hz) if policy.mode == "fixed" else 0
+        if self.pending is not None:
+            self.pending_deadline_ns = self.last_change_ns + self.cap_ns
+
     def submit(
         self, frame: ControlFrame, now: int, key: object = None
     ) -> tuple[str, ControlFrame | None, bool]:
