@@ -144,6 +144,12 @@ class VehicleView:
     landed_state: int | None = None
     rc_channels: tuple[int, ...] = ()
     t_rc: float = 0.0
+    # The vehicle's own MANUAL_CONTROL (PX4 streams it once asked with SET_MESSAGE_INTERVAL):
+    # field -> value of the latest one, and when it came.
+    manual_control: dict[str, int] = field(default_factory=dict)
+    t_manual_control: float = 0.0
+    gps_fix: int = 0  # GPS_RAW_INT fix_type
+    ekf_flags: int = 0  # EKF_STATUS_REPORT flags (ArduPilot)
     texts: list[tuple[float, str]] = field(default_factory=list)
     armed_changes: list[tuple[float, bool]] = field(default_factory=list)  # heartbeat-seen
     modes_seen: list[tuple[float, int]] = field(default_factory=list)
@@ -179,6 +185,7 @@ class Observer:
         with self._lock:
             v = self.view
             return VehicleView(**{**v.__dict__, "texts": list(v.texts),
+                                  "manual_control": dict(v.manual_control),
                                   "armed_changes": list(v.armed_changes),
                                   "modes_seen": list(v.modes_seen)})
 
@@ -256,6 +263,17 @@ class Observer:
                         getattr(msg, f"chan{i}_raw") for i in range(1, msg.chancount + 1)
                     )
                     v.t_rc = now
+                elif kind == "MANUAL_CONTROL":
+                    v.manual_control = {
+                        name: getattr(msg, name)
+                        for name in ("x", "y", "z", "r", "buttons", "enabled_extensions",
+                                     "aux1", "aux2", "aux3", "aux4", "aux5", "aux6")
+                    }
+                    v.t_manual_control = now
+                elif kind == "GPS_RAW_INT":
+                    v.gps_fix = msg.fix_type
+                elif kind == "EKF_STATUS_REPORT":
+                    v.ekf_flags = msg.flags
                 elif kind == "STATUSTEXT":
                     text = msg.text
                     if msg.id:  # chunked (PX4): join the pieces of one id
@@ -574,6 +592,22 @@ class Autopilot:
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
+
+    def px4_listener(self, topic: str) -> dict[str, str]:
+        """PX4's own `listener TOPIC -n 1` (its uORB topic as the modules see it), run as a
+        client of this instance's px4 server: field -> value text. Empty: never published."""
+        assert self.kind == PX4
+        exe = (px4_module_links() or SITL_DIR / "px4" / "bin") / "px4-listener"
+        out = subprocess.run(
+            [str(exe), "--instance", str(self.instance), topic, "-n", "1"],
+            capture_output=True, text=True, timeout=20, cwd=self.workdir,
+        )
+        fields = {}
+        for line in out.stdout.splitlines():
+            name, sep, value = line.strip().partition(":")
+            if sep and name and " " not in name:
+                fields[name] = value.strip()
+        return fields
 
     def kill(self) -> None:
         """SIGKILL now (a crashed autopilot); the observer stays for the restart."""

@@ -1,0 +1,273 @@
+"""Issue 22 against real PX4 SITL (SIH quad): what PX4 makes of MANUAL_CONTROL's aux1-aux6,
+and a profile button mapped to `hold` switching it to AUTO.LOITER.
+
+The X52 (tests/fixtures/saitek-x52-hotas.evemu's layout) is driven through the whole path:
+an evdev device (the fake of tests/core/evdev_fakes.py) → its shipped profile (aux1 = ABS_RX,
+aux2 = ABS_THROTTLE, aux3 = ABS_RY), plus a button → `hold` in the hold test → CockpitCore →
+the tap (tests/sitl/autopilots.py) → PX4's GCS link. What PX4 shows is read on its own side: its
+MANUAL_CONTROL stream (asked with MAV_CMD_SET_MESSAGE_INTERVAL on the observer link) and its
+uORB topic `manual_control_setpoint` through PX4's own `listener` command. PX4 reports no
+RC_CHANNELS at all without an RC receiver (`input_rc` is never published), so aux values are
+not there (docs/sitl.md, "aux1-aux6 on PX4").
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from app.core.engine import CockpitCore, CoreConfig
+from app.core.input import evemu
+from app.core.input.evdev_source import EvdevSource
+from app.core.types import EV_ABS, EV_KEY, EV_SYN, SYN_REPORT, SafetyState
+from tests.core.evdev_fakes import FakeInputDevice
+from tests.sitl.autopilots import PX4, running, tapped, wait_until
+
+REPO = Path(__file__).resolve().parents[2]
+FIXTURE = REPO / "tests" / "fixtures" / "saitek-x52-hotas.evemu"
+X52_PROFILE = REPO / "profiles" / "saitek-x52.json"
+ABS_Z, ABS_RX, ABS_RY, ABS_THROTTLE = 0x02, 0x03, 0x04, 0x06
+BTN_TRIGGER = 0x120
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MANUAL_CONTROL_ID = 69
+ARM_S = 60.0
+CLIMB_S = 60.0
+LANDED_S = 90.0
+
+
+class X52:
+    """The fake X52 and the core that flies it, on the tap's URL; moves axes in steps the
+    profile's spike rejection (0.5 of the range per sample) lets through."""
+
+    def __init__(self, url: str, profile: Path) -> None:
+        desc, events = evemu.parse_file(FIXTURE)
+        first = {e.code: e.value for e in events[:8] if e.type == EV_ABS}
+        self.rest = [(e.type, e.code, e.value) for e in events[:8] if e.type in (EV_ABS, EV_KEY)]
+        axes = {
+            code: (lo, hi, fuzz, flat, first.get(code, min(max(0, lo), hi)))
+            for code, (lo, hi, fuzz, flat, _res) in desc.absinfo.items()
+        }
+        self.values = dict(first)
+        self.device = FakeInputDevice(
+            name=desc.name, vendor=desc.vendor, product=desc.product, axes=axes,
+            keys=sorted(desc.bits[EV_KEY]),
+        )
+        self.results: list[str] = []
+        self.core = CockpitCore(CoreConfig(sources=[], mavlink=url, profile_paths=[profile]))
+        self.core.add_listener(self._on_event)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def _on_event(self, kind: str, payload) -> None:
+        if kind == "command_result":
+            self.results.append(str(payload))
+
+    def start(self) -> X52:
+        self.core.start()
+        self.core.add_source(EvdevSource(self.device))
+        self._thread = threading.Thread(target=self.core.run_input, args=(self._stop,))
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.core.wake()
+        if self._thread is not None:
+            self._thread.join(timeout=3)
+        self.core.stop()
+
+    def send_rest(self) -> None:
+        self.device.send(*self.rest, (EV_SYN, SYN_REPORT, 0))
+
+    def move(self, code: int, target: int, step: int = 40) -> None:
+        """The axis to `target` in steps of at most `step` raw units, one report per 20 ms
+        (a hand moving it, as the evemu stream of the other tests does)."""
+        now = self.values.get(code, 0)
+        while now != target:
+            now = now + max(-step, min(step, target - now))
+            self.device.send((EV_ABS, code, now), (EV_SYN, SYN_REPORT, 0))
+            time.sleep(0.02)
+        self.values[code] = now
+
+    def press(self, code: int) -> None:
+        self.device.send((EV_KEY, code, 1), (EV_SYN, SYN_REPORT, 0))
+        self.device.send((EV_KEY, code, 0), (EV_SYN, SYN_REPORT, 0))
+
+    def engage(self) -> None:
+        core = self.core
+        wait_until(lambda: core.link.vehicle().link_up, 30.0, "PX4's heartbeat on the link")
+        self.send_rest()
+        wait_until(lambda: core.snapshot().frame is not None, 5.0, "the first frame")
+        deadline = time.monotonic() + 20.0
+        while core.safety.state is not SafetyState.ENGAGED and time.monotonic() < deadline:
+            core.engage()
+            time.sleep(0.1)  # the neutral check holds 300 ms; asked again until it engages
+        assert core.safety.state is SafetyState.ENGAGED, core.safety.reason
+
+
+def hold_profile(tmp_path: Path) -> Path:
+    """The shipped X52 profile with the trigger mapped to `hold`."""
+    data = json.loads(X52_PROFILE.read_text())
+    data["buttons"]["BTN_TRIGGER"] = {"action": "hold"}
+    path = tmp_path / "x52-hold.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def wire_steady(tap, seconds: float) -> bool:
+    """The MANUAL_CONTROL sticks on the wire have not changed for `seconds`."""
+    now = time.monotonic()
+    msgs = tap.messages("MANUAL_CONTROL", now - seconds - 0.5)
+    if not msgs or msgs[0].t > now - seconds:
+        return False
+    sticks = {(m.msg.x, m.msg.y, m.msg.z, m.msg.r) for m in msgs}
+    return len(sticks) == 1
+
+
+def sent_aux(tap, since: float) -> dict[str, int] | None:
+    msgs = tap.messages("MANUAL_CONTROL", since)
+    if not msgs:
+        return None
+    m = msgs[-1].msg
+    return {f"aux{i}": getattr(m, f"aux{i}") for i in range(1, 7)} | {
+        "enabled_extensions": m.enabled_extensions
+    }
+
+
+def test_px4_reports_the_aux_values_we_send_in_its_manual_control_and_uorb(pool, tmp_path):
+    ap = pool.ready(PX4)
+    obs = ap.observer
+    with tapped(ap) as tap:
+        x52 = X52(tap.url, X52_PROFILE).start()
+        with running(tap=tap):
+            try:
+                x52.engage()
+                t0 = time.monotonic()
+                # aux1 (ABS_RX) to full, aux2 (the slider) at its low end, aux3 (ABS_RY) at 3/4.
+                x52.move(ABS_RX, 255)
+                x52.move(ABS_RY, 191)
+                # 191 of 0..255 around 127.5, no dead zone, linear: 0.498. The filters settle.
+                aux3 = round((191 - 127.5) / 127.5 * 1000)
+                sent = wait_until(
+                    lambda: (a := sent_aux(tap, t0)) and a["aux1"] == 1000
+                    and a["aux3"] == aux3 and a,
+                    10.0, lambda: f"aux1 1000, aux3 {aux3} on the wire ({sent_aux(tap, t0)})",
+                )
+                assert sent["aux2"] == -1000, sent
+                # aux1-3 valid: enabled_extensions bits 2, 3, 4; aux4-6 not sent.
+                assert sent["enabled_extensions"] == 0b11100, sent
+                obs.send_command(MAV_CMD_SET_MESSAGE_INTERVAL, MANUAL_CONTROL_ID, 100_000)
+                try:
+                    echo = obs.wait(
+                        lambda v: v.t_manual_control > t0
+                        and v.manual_control.get("aux1") == 1000
+                        and abs(v.manual_control.get("aux3", 0) - sent["aux3"]) <= 1
+                        and v.manual_control,
+                        15.0, "PX4's MANUAL_CONTROL with our aux1 and aux3",
+                    )
+                except AssertionError as exc:
+                    raise AssertionError(
+                        f"{exc}; its last MANUAL_CONTROL: {obs.snapshot().manual_control}"
+                    ) from None
+                assert echo["aux2"] == -1000
+                assert (echo["aux4"], echo["aux5"], echo["aux6"]) == (0, 0, 0)
+                # PX4's uORB topic as its modules see it: aux in -1..1.
+                topic = ap.px4_listener("manual_control_setpoint")
+                assert float(topic["aux1"]) == pytest.approx(1.0, abs=1e-3), topic
+                assert float(topic["aux2"]) == pytest.approx(-1.0, abs=1e-3), topic
+                assert float(topic["aux3"]) == pytest.approx(sent["aux3"] / 1000, abs=2e-3)
+                assert topic["data_source"] != "0", topic  # MAVLink, not RC
+                # Moved back: PX4's echo follows.
+                t1 = time.monotonic()
+                x52.move(ABS_RX, 0)
+                obs.wait(
+                    lambda v: v.t_manual_control > t1 and v.manual_control.get("aux1") == -1000,
+                    15.0, "PX4's MANUAL_CONTROL with aux1 back at -1000",
+                )
+                print(f"PX4 MANUAL_CONTROL echo: {echo}; manual_control_setpoint: {topic}")
+            finally:
+                x52.stop()
+
+
+def test_a_button_mapped_to_hold_switches_px4_to_auto_loiter(pool, tmp_path):
+    ap = pool.ready(PX4)
+    obs = ap.observer
+    loiter = ap.mode_number("AUTO.LOITER")
+    with tapped(ap) as tap:
+        x52 = X52(tap.url, hold_profile(tmp_path)).start()
+        with running(tap=tap):
+            try:
+                x52.engage()
+                core = x52.core
+                obs.wait(lambda v: v.prearm_ok, 60.0, "PX4 ready to arm")
+                result = core.arm()
+                assert result.status != "refused", result
+                obs.wait(lambda v: v.armed, ARM_S, "PX4 armed through the authority")
+                # POSCTL: throttle above centre climbs; then centred, it holds the height.
+                x52.move(ABS_Z, 230)
+                obs.wait(lambda v: (v.alt_m or 0) > 3.0, CLIMB_S, "PX4 above 3 m")
+                x52.move(ABS_Z, 128)
+                # PX4 takes a stick change of more than COM_RC_STICK_OV (30 %) within its
+                # window for the pilot taking over and leaves AUTO.LOITER at once ("Pilot took
+                # over using sticks": measured when the hold came 0.2 s after the throttle
+                # came back to centre): the throttle must have rested a moment first.
+                wait_until(lambda: wire_steady(tap, 2.0), 15.0,
+                           "the sticks unchanged on the wire for 2 s")
+                assert obs.snapshot().custom_mode != loiter
+                t_press = time.monotonic()
+                x52.press(BTN_TRIGGER)
+                obs.wait(
+                    lambda v: v.custom_mode == loiter, 10.0, "PX4's heartbeat in AUTO.LOITER"
+                )
+                t_loiter = time.monotonic()
+                asked = [m for m in tap.messages("COMMAND_LONG", t_press) if m.msg.command == 176]
+                assert asked, "no DO_SET_MODE after the press"
+                alt = obs.snapshot().alt_m
+                # It holds there with our sticks unchanged (no "pilot took over").
+                obs.wait(
+                    lambda v: v.t_heartbeat > t_loiter + 3.0, 10.0, "three more seconds heard"
+                )
+                v = obs.snapshot()
+                assert v.custom_mode == loiter, f"left AUTO.LOITER: {v.texts[-4:]}"
+                assert abs((v.alt_m or 0) - (alt or 0)) < 1.5
+                print(f"hold pressed → AUTO.LOITER in {t_loiter - t_press:.2f} s at {alt} m; "
+                      f"DO_SET_MODE sent {len(asked)}x; the vehicle said {tap.vehicle_said[-4:]}")
+                core.land()
+                obs.wait(lambda v: not v.armed, LANDED_S, "PX4 landed and disarmed itself")
+            finally:
+                x52.stop()
+
+
+def test_hold_on_the_ground_disarmed_is_what_px4_answers(pool, tmp_path):
+    """Before arming: the same button asks AUTO.LOITER; PX4's answer (ack and heartbeat) is
+    said, whatever it is, and the authority lets the request out (it is not ours to refuse)."""
+    ap = pool.ready(PX4)
+    obs = ap.observer
+    loiter = ap.mode_number("AUTO.LOITER")
+    with tapped(ap) as tap:
+        x52 = X52(tap.url, hold_profile(tmp_path)).start()
+        with running(tap=tap):
+            try:
+                x52.engage()
+                t_press = time.monotonic()
+                x52.press(BTN_TRIGGER)
+                tap.wait_sent(
+                    lambda s: s.kind == "COMMAND_LONG" and s.msg.command == 176, 5.0,
+                    "the DO_SET_MODE the button asked for", since=t_press,
+                )
+                said = wait_until(
+                    lambda: [t for t in x52.results if "LOITER" in t.upper() or "hold" in t],
+                    10.0, lambda: f"the answer to the hold request ({x52.results})",
+                )
+                v = obs.wait(
+                    lambda v: v.t_heartbeat > t_press + 1.5 and v, 10.0, "heartbeats after it"
+                )
+                print(f"hold on the ground: {said}; heartbeat mode {v.custom_mode:#x}")
+                assert v.custom_mode == loiter, (said, hex(v.custom_mode))
+                assert not v.armed
+            finally:
+                x52.stop()
