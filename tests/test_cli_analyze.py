@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.core.logs.session_log import SessionLog
+from app.core.logs.session_log import COLUMNS, SessionLog
 from app.core.types import ControlFrame, FrameResult
 
 BASE_NS = 2_000_000_000
@@ -75,7 +75,7 @@ def test_damaged_log_warns_with_line_and_still_analyses(
     assert main(["analyze", str(path), "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["frames"] == 100
-    assert f"{path}:103: expected 46 fields, got 4 (truncated row?)" in captured.err
+    assert f"{path}:103: expected {len(COLUMNS)} fields, got 4 (truncated row?)" in captured.err
 
 
 def test_unreadable_logs_exit_1_with_message(

@@ -31,8 +31,10 @@ from app.core.link import (
     read_signing_key,
 )
 from app.core.link.accessories import (
+    GimbalAngles,
     GimbalRates,
     camera_command,
+    encode_pitchyaw_angles,
     encode_pitchyaw_rates,
     gimbal_center_command,
     servo_command,
@@ -41,6 +43,8 @@ from app.core.logs.session_log import LogStatus, SessionLog, device_to_dict
 from app.core.logs.story import SessionEvents
 from app.core.processing.pipeline import Pipeline
 from app.core.processing.profiles import (
+    GIMBAL_PITCH_DEG,
+    GIMBAL_YAW_DEG,
     Profile,
     ProfileError,
     ProfileStore,
@@ -263,6 +267,7 @@ class CockpitCore:
         self._batch_listeners: list[Callable[[InputBatch], None]] = []
         self._latest_frame: ControlFrame | None = None
         self._gimbal = GimbalRates()
+        self._gimbal_angles: GimbalAngles | None = None  # a profile's "gimbal_mode": "angle"
         self._gimbal_aux: dict[str, float] | None = None  # the last frame out's aux (issue 22)
         self._round_frame: ControlFrame | None = None  # newest frame of this loop round
         self._lock = threading.Lock()
@@ -620,13 +625,31 @@ class CockpitCore:
         aux = self._gimbal_aux
         if aux is not None and link.protocol == "rc-override":
             aux = {r: v for r, v in aux.items() if r not in link.rc_map.channels}
-        rate = self.pipeline.gimbal_rate_dps()
-        if rate is not None:
-            self._gimbal.max_rate_dps = rate
+        profile = self.pipeline.gimbal_profile()
+        if profile is not None and profile.gimbal_mode == "angle":
+            pitch_range = profile.gimbal_pitch_deg or GIMBAL_PITCH_DEG
+            yaw_range = profile.gimbal_yaw_deg or GIMBAL_YAW_DEG
+            angles_out = self._gimbal_angles
+            if angles_out is None or (angles_out.pitch_range, angles_out.yaw_range) != (
+                pitch_range, yaw_range
+            ):
+                angles_out = self._gimbal_angles = GimbalAngles(pitch_range, yaw_range)
+            angle_aux, aux = aux, None  # a rate still running (another profile) stops, once
+        else:
+            angles_out, angle_aux = None, None
+            if profile is not None and profile.gimbal_rate_dps is not None:
+                self._gimbal.max_rate_dps = profile.gimbal_rate_dps
         rates = self._gimbal.update(aux, now)
         if rates is not None:
-            pitch, yaw = rates
-            link.send_message(lambda mav, s, c: encode_pitchyaw_rates(mav, s, c, pitch, yaw))
+            pitch_rate, yaw_rate = rates
+            link.send_message(
+                lambda mav, s, c: encode_pitchyaw_rates(mav, s, c, pitch_rate, yaw_rate)
+            )
+        if angles_out is not None:
+            angles = angles_out.update(angle_aux, now)
+            if angles is not None:
+                pitch, yaw = angles
+                link.send_message(lambda mav, s, c: encode_pitchyaw_angles(mav, s, c, pitch, yaw))
 
     # --- end issue 22 ---
 

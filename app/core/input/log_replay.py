@@ -29,7 +29,16 @@ import numpy as np
 from app.core.input.source import SourceEnded
 from app.core.logs.analysis import LogReadError, SidecarError, read_log, read_sidecar
 from app.core.logs.session_log import device_from_dict
-from app.core.types import EV_ABS, EV_MSC, EV_SYN, ROLES, SYN_REPORT, DeviceInfo, InputEvent
+from app.core.types import (
+    EV_ABS,
+    EV_MSC,
+    EV_SYN,
+    EXTRA_ROLES,
+    ROLES,
+    SYN_REPORT,
+    DeviceInfo,
+    InputEvent,
+)
 
 log = logging.getLogger(__name__)
 
@@ -177,8 +186,10 @@ def _role_sources(data: Mapping[str, Any], sidecar: Path) -> dict[str, tuple[str
     out: dict[str, tuple[str, int]] = {}
     for role, entry in raw.items():
         where = f"{sidecar}: role_sources.{role}"
-        if role not in ROLES:
-            raise LogReplayError(f"{where}: unknown control (expected one of {', '.join(ROLES)})")
+        if role not in ROLES and role not in EXTRA_ROLES:
+            raise LogReplayError(
+                f"{where}: unknown control (expected one of {', '.join(ROLES + EXTRA_ROLES)})"
+            )
         if isinstance(entry, Mapping):
             device_id = entry.get("device_id")
             code = entry.get("code", entry.get("axis_code"))
@@ -255,12 +266,18 @@ def open_log_sources(
     metadata = _load_sidecar(csv_path)
     devices = _load_devices(metadata, sidecar_path)
     role_sources = _role_sources(metadata, sidecar_path)
-    for role, (device_id, code) in role_sources.items():
+    for role, (device_id, code) in list(role_sources.items()):
         info = devices.get(device_id)
         if info is None:
             raise LogReplayError(
                 f"{sidecar_path}: role_sources.{role}: device {device_id!r} is not in devices"
             )
+        if role in EXTRA_ROLES and info.axes and code not in info.axes:
+            # An aux / gimbal role given by buttons (button_axes, aux_toggle): buttons are not
+            # replayed, so neither is it.
+            log.info("replay: %s comes from buttons on %s: not replayed", role, device_id)
+            del role_sources[role]
+            continue
         if info.axes and code not in info.axes:
             raise LogReplayError(
                 f"{sidecar_path}: role_sources.{role}: device {device_id!r} has no axis code "
@@ -273,6 +290,11 @@ def open_log_sources(
     for warning in data.warnings:
         log.warning("replay: %s", warning)
     rows: list[tuple[int, int, dict[str, int]]] = []
+    for role in [r for r in role_sources if r in EXTRA_ROLES and f"{r}_raw" not in data.numeric]:
+        # A log from before issue 22's columns names aux roles it has no values for.
+        log.warning("replay: %s: no %s_raw column (an older log): %s not replayed",
+                    csv_path, role, role)
+        del role_sources[role]
     raw_columns = {role: data.column(f"{role}_raw") for role in role_sources}
     for role, column in raw_columns.items():
         # evdev values are signed 32-bit; a larger logged value cannot have come from a device.

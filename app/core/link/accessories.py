@@ -13,6 +13,12 @@ rate once when the controls stop (disengage, e-stop, failsafe) so the gimbal doe
 turning. The engine calls these only for frames the safety authority let out, and the commands
 only through `SafetyArbiter.request_command`.
 
+Gimbal angles (`GimbalAngles`, a profile's `"gimbal_mode": "angle"`): the roles in -1..1 map
+linearly onto the profile's angle ranges (min at -1, max at +1) and go as
+GIMBAL_MANAGER_SET_PITCHYAW angles with the rates NaN (a role nothing gives: its angle NaN too,
+that axis left alone); sent at most `rate_hz` while they change and once a second while they do
+not. When the controls stop nothing more is sent: the gimbal stays at the last angle.
+
 Pure encoding and rate limiting here; no sockets of its own.
 """
 
@@ -66,6 +72,68 @@ def encode_pitchyaw_rates(
     )
 
 
+def pitchyaw_angles(
+    pitch: float | None,
+    yaw: float | None,
+    pitch_range: tuple[float, float],
+    yaw_range: tuple[float, float],
+) -> tuple[float, float]:
+    """Roles in -1..1 (None or NaN: not given -> NaN) to angles in rad over the ranges (deg)."""
+    out = []
+    for v, (lo, hi) in ((pitch, pitch_range), (yaw, yaw_range)):
+        if v is None or v != v:
+            out.append(math.nan)
+            continue
+        v = -1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+        out.append(math.radians(lo + (v + 1.0) / 2.0 * (hi - lo)))
+    return out[0], out[1]
+
+
+def encode_pitchyaw_angles(
+    mav: Any, target_system: int, target_component: int, pitch: float, yaw: float
+) -> Any:
+    return mav.gimbal_manager_set_pitchyaw_encode(
+        target_system, target_component, GIMBAL_FLAGS, 0, pitch, yaw, math.nan, math.nan
+    )
+
+
+class GimbalAngles:
+    """Turns the frames that go out into GIMBAL_MANAGER_SET_PITCHYAW angle messages (module
+    docstring). `update` returns the (pitch, yaw) angles in rad to send now, or None."""
+
+    def __init__(
+        self,
+        pitch_range: tuple[float, float],
+        yaw_range: tuple[float, float],
+        rate_hz: float = GIMBAL_SEND_HZ,
+    ) -> None:
+        self.pitch_range = pitch_range
+        self.yaw_range = yaw_range
+        self.period_ns = int(1e9 / rate_hz)
+        self._last: tuple[float, float] | None = None
+        self._last_ns = 0
+
+    def update(self, aux: dict[str, float] | None, now_ns: int) -> tuple[float, float] | None:
+        if aux is None or not ("gimbal_pitch" in aux or "gimbal_yaw" in aux):
+            self._last = None  # stopped: nothing is sent, the gimbal stays where it is
+            return None
+        angles = pitchyaw_angles(
+            aux.get("gimbal_pitch"), aux.get("gimbal_yaw"), self.pitch_range, self.yaw_range
+        )
+        last = self._last
+        same = last is not None and all(
+            a == b or (a != a and b != b) for a, b in zip(angles, last, strict=True)
+        )
+        if last is not None:
+            elapsed = now_ns - self._last_ns
+            # A change: at most rate_hz (the next tick sends it); no change: once a second.
+            if elapsed < (self.period_ns * 20 if same else self.period_ns):
+                return None
+        self._last = angles
+        self._last_ns = now_ns
+        return angles
+
+
 class GimbalRates:
     """Turns the frames that go out into GIMBAL_MANAGER_SET_PITCHYAW rate messages (see the
     module docstring). `update` returns the (pitch, yaw) rates to send now, or None."""
@@ -100,10 +168,13 @@ class GimbalRates:
 
 __all__ = [
     "DEFAULT_MAX_RATE_DPS",
+    "GimbalAngles",
     "GimbalRates",
     "camera_command",
+    "encode_pitchyaw_angles",
     "encode_pitchyaw_rates",
     "gimbal_center_command",
+    "pitchyaw_angles",
     "pitchyaw_rates",
     "servo_command",
 ]

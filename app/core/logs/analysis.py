@@ -28,7 +28,7 @@ import numpy as np
 from app.core import untrusted
 from app.core.logs.session_log import EVENT_ROW, FRAME_ROW, latency_summary
 from app.core.text import printable
-from app.core.types import CENTRED_ROLES, ROLES
+from app.core.types import AUX_ROLES, CENTRED_ROLES, EXTRA_ROLES, ROLES
 
 DEFAULT_REST_BAND = 0.02  # ± normalised units the value may wander and still be "at rest"
 DEFAULT_REST_MIN_S = 0.5  # shortest stretch that counts as a rest window
@@ -47,6 +47,12 @@ NUMERIC_COLUMNS: tuple[str, ...] = (
     "veh_yaw_deg",
     "veh_alt_m",
     "veh_armed",
+)
+# Issue 22's additions: read when there, not missed when absent (older logs lack them).
+OPTIONAL_NUMERIC_COLUMNS: tuple[str, ...] = (
+    *(f"{role}_{part}" for role in EXTRA_ROLES for part in ("raw", "norm", "final")),
+    *(f"mc_{role}" for role in AUX_ROLES),
+    *(f"rc_ch{i}" for i in range(1, 19)),
 )
 TEXT_COLUMNS: tuple[str, ...] = ("safety", "outcome", "protocol", "veh_mode")
 REQUIRED_COLUMNS: tuple[str, ...] = ("t_s", "row")
@@ -354,7 +360,9 @@ def _parse(path: Path, handle: TextIO) -> LogData:
                     "log?"
                 )
             index = {name: i for i, name in enumerate(header)}
-            numeric_values = {name: [] for name in NUMERIC_COLUMNS if name in index}
+            numeric_values = {
+                name: [] for name in (*NUMERIC_COLUMNS, *OPTIONAL_NUMERIC_COLUMNS) if name in index
+            }
             text_values = {name: [] for name in TEXT_COLUMNS if name in index}
             absent = [name for name in (*NUMERIC_COLUMNS, *TEXT_COLUMNS) if name not in index]
             if absent:

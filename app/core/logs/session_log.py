@@ -40,6 +40,8 @@ from typing import Any, BinaryIO, NoReturn
 from app import __version__
 from app.core import untrusted, xdg
 from app.core.types import (
+    AUX_ROLES,
+    EXTRA_ROLES,
     ROLES,
     AxisInfo,
     ControlFrame,
@@ -54,13 +56,19 @@ LOG_FORMAT_VERSION = 1
 FRAME_ROW = "frame"
 EVENT_ROW = "event"
 RC_CHANNELS = 8
+RC_CHANNELS_MAX = 18  # issue 22: channels 9-18 carry aux / gimbal roles by a profile's map
 
 # Column order is part of the format (docs/log-format.md); readers look columns up by name.
 ROLE_COLUMNS: tuple[str, ...] = tuple(
     f"{role}_{part}" for role in ROLES for part in ("raw", "norm", "final")
 )
+# Issue 22's extra roles (aux1-aux6, gimbal_pitch, gimbal_yaw), after the six flight roles.
+EXTRA_ROLE_COLUMNS: tuple[str, ...] = tuple(
+    f"{role}_{part}" for role in EXTRA_ROLES for part in ("raw", "norm", "final")
+)
 MC_COLUMNS: tuple[str, ...] = ("mc_x", "mc_y", "mc_z", "mc_r")
-RC_COLUMNS: tuple[str, ...] = tuple(f"rc_ch{i}" for i in range(1, RC_CHANNELS + 1))
+MC_AUX_COLUMNS: tuple[str, ...] = tuple(f"mc_{role}" for role in AUX_ROLES)
+RC_COLUMNS: tuple[str, ...] = tuple(f"rc_ch{i}" for i in range(1, RC_CHANNELS_MAX + 1))
 VEHICLE_COLUMNS: tuple[str, ...] = (
     "veh_roll_deg",
     "veh_pitch_deg",
@@ -74,11 +82,13 @@ COLUMNS: tuple[str, ...] = (
     "seq",
     "row",
     *ROLE_COLUMNS,
+    *EXTRA_ROLE_COLUMNS,
     "buttons",
     "safety",
     "outcome",
     "protocol",
     *MC_COLUMNS,
+    *MC_AUX_COLUMNS,
     *RC_COLUMNS,
     "latency_us",
     *VEHICLE_COLUMNS,
@@ -797,6 +807,17 @@ class SessionLog:
             norm = normalised.get(role)
             row.append("" if norm is None else f"{norm:.6f}")
             row.append(f"{getattr(frame, role):.6f}")
+        aux = frame.aux
+        for role in EXTRA_ROLES:  # empty: nothing gives that role now
+            value = aux.get(role)
+            if value is None:
+                row.extend(("", "", ""))
+                continue
+            raw_value = raw.get(role)
+            row.append("" if raw_value is None else str(int(raw_value)))
+            norm = normalised.get(role)
+            row.append("" if norm is None else f"{norm:.6f}")
+            row.append(f"{value:.6f}")
         row.append(str(frame.buttons))
         safety = _clean_text(getattr(safety_state, "value", safety_state))
         row.append(safety)
@@ -804,17 +825,17 @@ class SessionLog:
             self._state_entries[safety] = self._state_entries.get(safety, 0) + 1
             self._last_safety = safety
         if result is None:
-            row.extend([""] * (2 + len(MC_COLUMNS) + len(RC_COLUMNS) + 1))
+            row.extend([""] * (2 + len(MC_COLUMNS) + len(MC_AUX_COLUMNS) + len(RC_COLUMNS) + 1))
             self._outcomes["unsent"] = self._outcomes.get("unsent", 0) + 1
         else:
             row.append(_clean_text(result.outcome))
             row.append(_clean_text(result.protocol))
             self._outcomes[result.outcome] = self._outcomes.get(result.outcome, 0) + 1
             payload = result.payload
-            for key in ("x", "y", "z", "r"):
+            for key in ("x", "y", "z", "r", *AUX_ROLES):  # aux: only those sent (enabled)
                 value = payload.get(key)
                 row.append("" if value is None else str(int(value)))
-            for i in range(1, RC_CHANNELS + 1):
+            for i in range(1, RC_CHANNELS_MAX + 1):
                 value = payload.get(f"ch{i}")
                 row.append("" if value is None else str(int(value)))
             latency_ns = result.latency_ns

@@ -97,6 +97,9 @@ class DeviceControls:
                 quarter = (axis.max - axis.min) / 4.0
                 self.hat_limits[code] = (axis.min + quarter, axis.max - quarter)
         self.detents: dict[int, list[tuple[int, float | None, float | None]]] = {}
+        # Detents found already past their threshold at attach: they stay up (no action, no
+        # mask bit) until the axis has come back out of them (`seed_detents`).
+        self.detents_blocked: set[int] = set()
         for detent in profile.detents:
             self.detents.setdefault(detent.axis, []).append(
                 (detent.code, detent.above, detent.below)
@@ -193,9 +196,30 @@ class DeviceControls:
         for c in sorted(wanted):
             self.key(c, True, t_ns, actions)
 
+    def seed_detents(self, values: dict[int, float]) -> None:
+        """The axes' processed values at attach (and at a replug, which attaches anew): a
+        detent already past its threshold there is not a press. It stays up — no action, no
+        mask bit — until the axis comes back out of it (past the hysteresis); the next move
+        into it fires as usual. A replugged throttle resting in its detent fires nothing."""
+        self.detents_blocked.clear()
+        for code, value in values.items():
+            for detent_code, above, below in self.detents.get(code, ()):
+                on = value > above if above is not None else value < below  # type: ignore[operator]
+                if on:
+                    self.detents_blocked.add(detent_code)
+
     def axis_value(self, code: int, value: float, t_ns: int, actions: list[str]) -> None:
         """An axis's processed value changed: its detents go down / up."""
         for detent_code, above, below in self.detents.get(code, ()):
+            if detent_code in self.detents_blocked:
+                # Past the threshold since attach: released only once out of the detent.
+                if above is not None:
+                    inside = value > above - DETENT_HYSTERESIS
+                else:
+                    inside = value < below + DETENT_HYSTERESIS  # type: ignore[operator]
+                if not inside:
+                    self.detents_blocked.discard(detent_code)
+                continue
             held = detent_code in self.down
             if above is not None:
                 on = value > above - DETENT_HYSTERESIS if held else value > above

@@ -421,6 +421,10 @@ class Pipeline:
         device = _Device(device_id, info, profile, self._order)
         for code, chain in device.chains.items():
             chain.prime(info.axes[code].value)
+        if device.controls.detents:
+            device.controls.seed_detents(
+                {c: ch.final for c, ch in device.chains.items() if c in device.controls.detents}
+            )
         self._devices[device_id] = device
         self._rebind()
         return check_against_device(profile, info)
@@ -696,6 +700,15 @@ class Pipeline:
             source = self._role_map.sources.get(role)
             if source is not None:
                 return self._devices[source[0]].profile.gimbal_rate_dps
+        return None
+
+    def gimbal_profile(self) -> Profile | None:
+        """The profile of the device giving gimbal_pitch (else gimbal_yaw): its gimbal_mode,
+        angle ranges and rate say how the gimbal roles go out. None: no device gives them."""
+        for role in ("gimbal_pitch", "gimbal_yaw"):
+            source = self._role_map.sources.get(role)
+            if source is not None:
+                return self._devices[source[0]].profile
         return None
 
     def mask_layout(self) -> dict[int, tuple[str, str]]:

@@ -216,6 +216,11 @@ class Profile:
     button_order: ButtonOrder | None = None  # None: ascending code order from bit 0, roll owner
     rc_channels: dict[str, int] = field(default_factory=dict)  # extra role -> RC channel 5..18
     gimbal_rate_dps: float | None = None  # full deflection of gimbal_pitch / gimbal_yaw, °/s
+    # "rate" (None: the default) or "angle": gimbal_pitch / gimbal_yaw −1..1 as angles over
+    # these ranges (degrees, min..max; None: GIMBAL_PITCH_DEG / GIMBAL_YAW_DEG).
+    gimbal_mode: str | None = None
+    gimbal_pitch_deg: tuple[float, float] | None = None
+    gimbal_yaw_deg: tuple[float, float] | None = None
 
     def control_name(self, code: int) -> str:
         """A button, hat direction or detent code as the profile names it."""
@@ -683,7 +688,13 @@ _TOP_KEYS = (
     "button_order",
     "rc_channels",
     "gimbal_rate_dps",
+    "gimbal_mode",
+    "gimbal_pitch_deg",
+    "gimbal_yaw_deg",
 )
+GIMBAL_MODES = ("rate", "angle")
+GIMBAL_PITCH_DEG = (-90.0, 30.0)  # angle mode's defaults: −1 .. 1 of the role
+GIMBAL_YAW_DEG = (-180.0, 180.0)
 
 
 def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
@@ -767,6 +778,7 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
     button_order = _parse_button_order(data.get("button_order"), detent_codes, problems)
     rc_channels = _parse_rc_channels(data.get("rc_channels"), problems)
     gimbal_rate = _number(data, "gimbal_rate_dps", "", problems, None, 0.0, 720.0, lo_open=True)
+    gimbal_mode, pitch_deg, yaw_deg = _parse_gimbal_mode(data, problems)
 
     if problems.items:
         raise ProfileError(problems.items)
@@ -785,6 +797,9 @@ def parse_profile(data: Any, source: str | Path = "<profile>") -> Profile:
         button_order=button_order,
         rc_channels=rc_channels,
         gimbal_rate_dps=gimbal_rate,
+        gimbal_mode=gimbal_mode,
+        gimbal_pitch_deg=pitch_deg,
+        gimbal_yaw_deg=yaw_deg,
     )
 
 
@@ -947,6 +962,39 @@ def _parse_button_order(
     return ButtonOrder(first, tuple(codes))
 
 
+def _parse_gimbal_mode(
+    data: Mapping[str, Any], problems: _Problems
+) -> tuple[str | None, tuple[float, float] | None, tuple[float, float] | None]:
+    """`gimbal_mode` and, for "angle", the ranges `gimbal_pitch_deg` / `gimbal_yaw_deg`."""
+    mode = data.get("gimbal_mode")
+    if mode is not None and mode not in GIMBAL_MODES:
+        problems.add("gimbal_mode", f"{_show(mode)} is not one of {', '.join(GIMBAL_MODES)}")
+        mode = None
+    ranges: list[tuple[float, float] | None] = []
+    for key in ("gimbal_pitch_deg", "gimbal_yaw_deg"):
+        value = data.get(key)
+        if value is None:
+            ranges.append(None)
+            continue
+        if mode != "angle":
+            problems.add(key, 'only with "gimbal_mode": "angle" (rates use gimbal_rate_dps)')
+            ranges.append(None)
+            continue
+        if not (
+            isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value)
+        ):
+            problems.add(key, f"{_show(value)} is not [min, max] in degrees, like [-90, 30]")
+            ranges.append(None)
+            continue
+        lo, hi = float(value[0]), float(value[1])
+        if not (-180.0 <= lo < hi <= 180.0):
+            problems.add(key, f"[{lo:g}, {hi:g}]: needs -180 <= min < max <= 180")
+            ranges.append(None)
+            continue
+        ranges.append((lo, hi))
+    return mode, ranges[0], ranges[1]
+
+
 def _parse_rc_channels(data: Any, problems: _Problems) -> dict[str, int]:
     if data is None:
         return {}
@@ -1094,6 +1142,12 @@ def profile_to_dict(profile: Profile) -> dict[str, Any]:
         out["rc_channels"] = dict(profile.rc_channels)
     if profile.gimbal_rate_dps is not None:
         out["gimbal_rate_dps"] = profile.gimbal_rate_dps
+    if profile.gimbal_mode is not None:
+        out["gimbal_mode"] = profile.gimbal_mode
+    for key in ("gimbal_pitch_deg", "gimbal_yaw_deg"):
+        value = getattr(profile, key)
+        if value is not None:
+            out[key] = list(value)
     return out
 
 
