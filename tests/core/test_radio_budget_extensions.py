@@ -129,3 +129,16 @@ def test_serial_57600_with_all_aux_moving_stays_within_its_budget():
         reader.close()
         os.close(master)
         os.close(slave)
+
+
+def test_rc_override_channels_above_8_refit_the_cap(serial):
+    """RC override: the map grows channels 9-18 when a profile maps aux roles there (the engine
+    applies it at attach); the first frame on channel 12 is a longer datagram and is counted."""
+    from app.core.link.payload import RcChannelMap
+
+    link = serial(protocol="rc-override")
+    plain_cap, plain_bytes = link.policy.rate_cap_hz, link.budget_frame_bytes
+    link.rc_map = RcChannelMap().with_extra({"aux2": 12})
+    link.submit(ControlFrame(0.0, 0.0, 0.0, 0.0, 0, time.monotonic_ns(), 1, aux={"aux2": 1.0}))
+    assert link.budget_frame_bytes == plain_bytes + 8  # ch9..ch12 now on the wire, 2 bytes each
+    assert link.policy.rate_cap_hz < plain_cap
