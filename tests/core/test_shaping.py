@@ -3,7 +3,7 @@
 import math
 
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from app.core.processing import shaping
@@ -117,7 +117,24 @@ def centred_points(draw):
     return shaping.mirrored_points(half)
 
 
+# Two cases Hypothesis found: a segment one ulp high wobbled between its end values, and a
+# segment with a denormal rise turned back by 1e-318 (its tangents had lost their digits).
+_ULP_SEGMENT = shaping.mirrored_points(
+    [(0.0, 0.0), (0.125, 0.0), (0.12890625, 1.0 - 2**-53), (1.0, 1.0)]
+)
+_DENORMAL_SEGMENT = shaping.mirrored_points(
+    [
+        (0.0, 0.0),
+        (0.5340667621636762, 1.1754943508222875e-38),
+        (0.5586041172433786, 0.606),
+        (1.0, 1.0),
+    ]
+)
+
+
 @given(centred_points(), unit, unit)
+@example(_ULP_SEGMENT, -0.75, -0.76171875)
+@example(_DENORMAL_SEGMENT, 1.1754943508222875e-38, 2.337398688313378e-204)
 def test_point_curve_monotonic_in_range_and_fixed_points(points, a, b):
     curve = shaping.MonotoneCurve(points)
     lo, hi = min(a, b), max(a, b)

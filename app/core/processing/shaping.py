@@ -70,6 +70,9 @@ def invert(x: float, one_sided: bool) -> float:
     return 1.0 - x if one_sided else -x
 
 
+_LINEAR_BELOW = 1e-9
+
+
 class MonotoneCurve:
     """A response curve through control points: monotone cubic (Fritsch–Carlson) interpolation.
 
@@ -110,19 +113,27 @@ class MonotoneCurve:
         k = 0
         while xs[k + 1] < x:
             k += 1
-        h = xs[k + 1] - xs[k]
-        t = (x - xs[k]) / h
-        t2 = t * t
-        t3 = t2 * t
-        y = (
-            (2.0 * t3 - 3.0 * t2 + 1.0) * ys[k]
-            + (t3 - 2.0 * t2 + t) * h * self._m[k]
-            + (-2.0 * t3 + 3.0 * t2) * ys[k + 1]
-            + (t3 - t2) * h * self._m[k + 1]
-        )
-        # Rounding can step a hair outside the segment; the limited tangents guarantee it is tiny.
         lo = ys[k]
         hi = ys[k + 1]
+        dy = hi - lo
+        if dy == 0.0:
+            return lo  # a flat segment: Fritsch-Carlson gives it zero tangents
+        h = xs[k + 1] - xs[k]
+        t = (x - xs[k]) / h
+        if dy < _LINEAR_BELOW:
+            # A rise far below any output's resolution (MANUAL_CONTROL's is 1/1000): a straight
+            # line, which rounding cannot turn back, where the tangents have lost their digits.
+            return lo + dy * t
+        t2 = t * t
+        t3 = t2 * t
+        # The Hermite segment as lo + dy * s(t), s rising from 0 to 1: a segment only an ulp or two
+        # high then rounds to its two end values in order instead of wobbling between them.
+        s = (
+            t2 * (3.0 - 2.0 * t)
+            + h * ((t3 - 2.0 * t2 + t) * self._m[k] + (t3 - t2) * self._m[k + 1]) / dy
+        )
+        y = lo + dy * s
+        # Rounding can step a hair outside the segment; the limited tangents guarantee it is tiny.
         if y < lo:
             return lo
         if y > hi:
