@@ -218,8 +218,10 @@ class CoreLifecycle:
         w.show_startup_error(self.startup_error)
         w.show_profile_problems(core.profiles.problems)
         w.show_motion_page(core.snapshot().motion is not None)
+        from app.core.engine import settle_heap
         from app.threads import InputThread
 
+        settle_heap()  # the window and the new core built: no full collection over them later
         self.input_thread = InputThread(body=core.run_input, wake=core.wake)
         self.input_thread.failed.connect(w.input_failed)
         self.input_thread.start()

@@ -247,6 +247,17 @@ class EventWriter:
 
 
 # ------------------------------------------------------------------ the core under test
+def settle_heap() -> None:
+    """What the bridge and the GUI do once the core is started (`app.core.engine.settle_heap`:
+    collect, then freeze start-up's objects); nothing on code from before it existed, so the
+    same harness measures the code before and after."""
+    from app.core import engine
+
+    settle = getattr(engine, "settle_heap", None)
+    if settle is not None:
+        settle()
+
+
 @dataclass
 class CoreRun:
     core: Any
@@ -280,9 +291,12 @@ def engage(
 
 
 @contextmanager
-def headless_core(url: str, profile_path: Path, policy: dict[str, Any]) -> Iterator[CoreRun]:
+def headless_core(
+    url: str, profile_path: Path, policy: dict[str, Any], setup: Any = None
+) -> Iterator[CoreRun]:
     """A started, engaged CockpitCore reading a PipeInputDevice on its own input thread, as the
-    bridge command runs it (plain thread, `core.run_input`)."""
+    bridge command runs it (plain thread, `core.run_input`). `setup(core)`, if given, runs
+    after the core started and before its input thread does (e.g. `CheckpointProbes`)."""
     from app.core.engine import CockpitCore, CoreConfig
     from app.core.input.evdev_source import EvdevSource
 
@@ -295,6 +309,9 @@ def headless_core(url: str, profile_path: Path, policy: dict[str, Any]) -> Itera
     thread = threading.Thread(target=core.run_input, args=(stop,), name="input", daemon=True)
     try:
         core.add_source(EvdevSource(device, info=info, device_id="bench-stick"))
+        if setup is not None:
+            setup(core)
+        settle_heap()  # as the bridge does before its input thread starts
         thread.start()
         engage(core, device)
         yield CoreRun(core, device, stop, thread)
@@ -356,6 +373,7 @@ def headless_evemu_core(
             if not opened:
                 raise RuntimeError("benchmark: the evemu source did not read the header")
         core.add_source(opened[0])
+        settle_heap()  # as the bridge does before its input thread starts
         thread.start()
         engage(core, device)
         yield CoreRun(core, device, stop, thread)  # type: ignore[arg-type]
@@ -587,3 +605,102 @@ def print_table(title: str, headers: Sequence[str], rows: Sequence[Sequence[Any]
                 for i, (c, w) in enumerate(zip(row, widths, strict=True))
             )
         )
+
+
+# ------------------------------------------------------------------ checkpoint probes
+class _PollProbe:
+    """Stands in for the input loop's `select.poll` object: stamps when each wait returns."""
+
+    def __init__(self, inner: Any, out: list[tuple[int, int, int]]) -> None:
+        self._inner = inner
+        self._out = out
+
+    def register(self, *args: Any) -> None:
+        self._inner.register(*args)
+
+    def unregister(self, fd: int) -> None:
+        self._inner.unregister(fd)
+
+    def poll(self, timeout_ms: int | None = None) -> list[tuple[int, int]]:
+        t0 = time.monotonic_ns()
+        ready = self._inner.poll(timeout_ms)
+        self._out.append((t0, time.monotonic_ns(), len(ready)))
+        return ready
+
+
+class CheckpointProbes:
+    """Benchmark-only checkpoints along event → read → pipeline → safety → encode → sendto in
+    a running core, all on `time.monotonic_ns()` (the writer's and the vehicle's clock).
+
+    Installed on the core's own objects (instance attributes that wrap the methods), never in
+    the app's code: the hot path the app ships has no probe. Each wrapper costs ~1 µs, which
+    the breakdown includes. Records (lists of tuples, appended on the thread that ran them):
+    - `polls`: (t_wait_start, t_wait_return, n_ready) of every input-loop wait;
+    - `batches`: (t_enter, t_read_ns) of every `_on_batch` (the pipeline's input);
+    - `decides`: (t_enter, t_exit, t_event_ns) of every `_decide` (safety + submit + gimbal);
+    - `submits`: (t_enter, t_exit, t_event_ns) of every `link.submit`;
+    - `sends`: (t_enter, t_exit, keepalive, t_event_ns) of every `_send_frame`;
+    - `writes`: (t_enter, t_exit, thread ident) of every `_write` (pack + sendto);
+    - `gc`: (t_start, t_stop, generation) of every collection in the process."""
+
+    def __init__(self, core: Any) -> None:
+        import gc
+
+        self.polls: list[tuple[int, int, int]] = []
+        self.batches: list[tuple[int, int]] = []
+        self.decides: list[tuple[int, int, int]] = []
+        self.submits: list[tuple[int, int, int]] = []
+        self.sends: list[tuple[int, int, bool, int]] = []
+        self.writes: list[tuple[int, int, int]] = []
+        self.gc: list[tuple[int, int, int]] = []
+        self._gc = gc
+        self._gc_start = 0
+        now = time.monotonic_ns
+        loop = core.loop
+        loop._poll = _PollProbe(loop._poll, self.polls)
+        on_batch = loop._on_batch
+
+        def batch_probe(batch: Any) -> None:
+            self.batches.append((now(), batch.t_read_ns))
+            on_batch(batch)
+
+        loop._on_batch = batch_probe
+        decide = core._decide
+
+        def decide_probe(frame: Any, *, send: bool) -> None:
+            t0 = now()
+            decide(frame, send=send)
+            self.decides.append((t0, now(), frame.t_event_ns))
+
+        core._decide = decide_probe
+        link = core.link
+        submit, send_frame, write = link.submit, link._send_frame, link._write
+
+        def submit_probe(frame: Any, epoch: int | None = None) -> None:
+            t0 = now()
+            submit(frame, epoch)
+            self.submits.append((t0, now(), frame.t_event_ns))
+
+        def send_probe(frame: Any, gen: int, *, keepalive: bool) -> None:
+            t0 = now()
+            send_frame(frame, gen, keepalive=keepalive)
+            self.sends.append((t0, now(), keepalive, frame.t_event_ns))
+
+        def write_probe(msg: Any) -> bool:
+            t0 = now()
+            ok = write(msg)
+            self.writes.append((t0, now(), threading.get_ident()))
+            return ok
+
+        link.submit, link._send_frame, link._write = submit_probe, send_probe, write_probe
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, info: dict[str, Any]) -> None:
+        if phase == "start":
+            self._gc_start = time.monotonic_ns()
+        else:
+            self.gc.append((self._gc_start, time.monotonic_ns(), int(info["generation"])))
+
+    def close(self) -> None:
+        if self._on_gc in self._gc.callbacks:
+            self._gc.callbacks.remove(self._on_gc)

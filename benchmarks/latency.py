@@ -348,6 +348,209 @@ def _ratio(a: float | None, b: float | None) -> float | None:
     return a / b if a is not None and b else None
 
 
+# ------------------------------------------------------------------ checkpoint trace (--trace)
+TRACE_STAGES = (
+    ("wake", "write → the input loop's wait returns (kernel wake-up + GIL)"),
+    ("read", "wait returned → events read and stamped"),
+    ("pipeline", "read stamp → the frame's decision starts (pipeline, batch, round flush)"),
+    ("safety", "decision starts → link.submit (safety authority)"),
+    ("schedule", "link.submit → send starts (wire key, send policy)"),
+    ("encode", "send starts → write starts (payload encode, send lock)"),
+    ("sendto", "write: pack + sendto (the kernel delivers and wakes the vehicle inside it)"),
+    ("deliver", "sendto returned → vehicle's recvfrom returned (negative: woke inside sendto)"),
+    ("total", "write → vehicle's recvfrom (what the latency tables measure)"),
+    ("after_send", "sendto returned → the input thread waits again (rest of the round)"),
+)
+
+
+def run_traced(
+    vehicle: h.UdpVehicle, profile_path: Path, policy: dict[str, Any], plan: dict
+) -> tuple[np.ndarray, int, h.CheckpointProbes]:
+    probes: list[h.CheckpointProbes] = []
+
+    def install(core: Any) -> None:
+        probes.append(h.CheckpointProbes(core))
+
+    with h.headless_core(vehicle.url, profile_path, policy, setup=install) as run:
+        writer = h.EventWriter(run.device, plan)
+        writes = writer.wait()
+        time.sleep(0.1)
+        t_end = time.monotonic_ns()
+    probes[0].close()
+    return writes, t_end, probes[0]
+
+
+def trace_breakdown(
+    writes: np.ndarray, datagrams: np.ndarray, table: np.ndarray, p: h.CheckpointProbes
+) -> dict[str, list[int]]:
+    """Per isolated step, the time spent in each stage of TRACE_STAGES (ns), plus flags of what
+    else happened meanwhile: a collection (`gc`), another thread's write (`other_write`)."""
+    steps = writes[writes[:, 3] == 4]
+    polls = np.asarray([r[1] for r in p.polls if r[2] > 0], dtype=np.int64)
+    wait_starts = np.asarray([r[0] for r in p.polls], dtype=np.int64)
+    by_event: dict[str, dict[int, tuple]] = {"decide": {}, "submit": {}, "send": {}}
+    for t0, t1, ev in p.decides:
+        by_event["decide"].setdefault(ev, (t0, t1))
+    for t0, t1, ev in p.submits:
+        by_event["submit"].setdefault(ev, (t0, t1))
+    for t0, t1, keepalive, ev in p.sends:
+        if not keepalive:
+            by_event["send"].setdefault(ev, (t0, t1))
+    reads = np.asarray(sorted({r[1] for r in p.batches}), dtype=np.int64)
+    write_starts = np.asarray([w[0] for w in p.writes], dtype=np.int64)
+    dg = datagrams[np.argsort(datagrams[:, 0], kind="stable")]
+    out: dict[str, list[int]] = {name: [] for name, _ in TRACE_STAGES}
+    out.update(gc=[], other_write=[], step_index=[])
+    input_ident = None
+    for k in range(steps.shape[0]):
+        t_w, value = int(steps[k, 0]), int(steps[k, 1])
+        i = int(np.searchsorted(polls, t_w))
+        j = int(np.searchsorted(reads, t_w))
+        if i >= polls.size or j >= reads.size:
+            continue
+        t_poll, t_read = int(polls[i]), int(reads[j])
+        dec, sub, snd = (by_event[n].get(t_read) for n in ("decide", "submit", "send"))
+        if dec is None or sub is None or snd is None:
+            continue  # not sent on this event (deferred by the rate cap: the timer sent it)
+        w = int(np.searchsorted(write_starts, snd[0]))
+        if w >= write_starts.size:
+            continue
+        wr = p.writes[w]
+        input_ident = wr[2] if input_ident is None else input_ident
+        hit = np.flatnonzero((dg[:, 0] >= t_w) & (dg[:, 3] == table[value]))
+        if hit.size == 0:
+            continue
+        t_recv = int(dg[hit[0], 0])
+        n = int(np.searchsorted(wait_starts, wr[1]))
+        t_wait = int(wait_starts[n]) if n < wait_starts.size else wr[1]
+        for name, value_ns in (
+            ("wake", t_poll - t_w),
+            ("read", t_read - t_poll),
+            ("pipeline", dec[0] - t_read),
+            ("safety", sub[0] - dec[0]),
+            ("schedule", snd[0] - sub[0]),
+            ("encode", wr[0] - snd[0]),
+            ("sendto", wr[1] - wr[0]),
+            ("deliver", t_recv - wr[1]),
+            ("total", t_recv - t_w),
+            ("after_send", t_wait - wr[1]),
+        ):
+            out[name].append(int(value_ns))
+        out["gc"].append(int(any(a < t_recv and b > t_w for a, b, _g in p.gc)))
+        out["other_write"].append(
+            int(any(a < t_recv and b > t_w and ident != wr[2] for a, b, ident in p.writes))
+        )
+        out["step_index"].append(k)
+    return out
+
+
+def _trace_summary(parts: dict[str, list[int]], n_steps: int) -> dict[str, Any]:
+    total = np.asarray(parts["total"], dtype=np.float64)
+    slow = total >= np.percentile(total, 95) if total.size else np.zeros(0, dtype=bool)
+    stages = {}
+    for name, text in TRACE_STAGES:
+        values = np.asarray(parts[name], dtype=np.int64)
+        stages[name] = {
+            "what": text,
+            **h.summary_us(values),
+            "slowest_5pct_mean_us": float(values[slow].mean() / 1e3) if slow.any() else None,
+        }
+    gc_flags = np.asarray(parts["gc"], dtype=bool)
+    other = np.asarray(parts["other_write"], dtype=bool)
+    return {
+        "steps_written": n_steps,
+        "steps_traced": int(total.size),
+        "stages": stages,
+        "steps_with_gc": int(gc_flags.sum()),
+        "steps_with_another_threads_write": int(other.sum()),
+        "total_p99_with_gc_us": float(np.percentile(total[gc_flags], 99) / 1e3)
+        if gc_flags.any()
+        else None,
+        "total_p50_with_another_write_us": float(np.median(total[other]) / 1e3)
+        if other.any()
+        else None,
+        "total_p50_others_us": float(np.median(total[~other]) / 1e3) if (~other).any() else None,
+    }
+
+
+def run_trace(args: argparse.Namespace, switch_s: float) -> int:
+    """Isolated steps only, on-change policy, a fresh core per round, with checkpoints."""
+    rounds = args.rounds or (1 if args.quick else 5)
+    steps_s = 0.5 if args.quick else 4.0
+    machine = h.machine_info()
+    info = h.bench_device_info()
+    vehicle = h.UdpVehicle()
+    started = time.monotonic()
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="mc-bench-") as tmp:
+        plain = h.bench_profile()
+        plain_path = h.write_profile(plain, Path(tmp))
+        table = h.roll_table(info, plain)
+        try:
+            for r in range(rounds):
+                plan = make_plan(0.0, steps_s, seed=100 * r + 9, scenarios=("steps",))
+                writes, _t_end, probes = run_traced(
+                    vehicle, plain_path, POLICIES["on-change"], plan
+                )
+                runs.append((writes, probes))
+                print(f"trace round {r + 1}/{rounds}: {writes.shape[0]} steps", flush=True)
+        finally:
+            datagrams = vehicle.stop()
+    parts: dict[str, list[int]] = {}
+    n_steps = 0
+    for writes, probes in runs:
+        n_steps += int(np.count_nonzero(writes[:, 3] == 4))
+        for key, values in trace_breakdown(writes, datagrams, table, probes).items():
+            parts[key] = parts.get(key, []) + values
+    summary = _trace_summary(parts, n_steps)
+    gcs = [g for _w, p in runs for g in p.gc]
+    summary["collections"] = {
+        "count": len(gcs),
+        "by_generation": {str(g): sum(1 for c in gcs if c[2] == g) for g in (0, 1, 2)},
+        "pause": h.summary_us([b - a for a, b, _g in gcs]),
+    }
+    data = {
+        "benchmark": "latency-trace",
+        "quick": args.quick,
+        "machine": machine,
+        "wall_time_s": time.monotonic() - started,
+        "switch_interval_s": switch_s,
+        "config": {"rounds": rounds, "steps_s_per_round": steps_s, "policy": "on-change"},
+        "trace": summary,
+    }
+    path = h.write_json(data, args.json, "latency-trace")
+    rows = [
+        [
+            name,
+            str(s["n"]),
+            h.fmt(s["p50_us"], 1),
+            h.fmt(s["p99_us"], 1),
+            h.fmt(s["max_us"], 1),
+            h.fmt(s["slowest_5pct_mean_us"], 1),
+            s["what"],
+        ]
+        for name, s in summary["stages"].items()
+    ]
+    h.print_table(
+        f"Checkpoints of an isolated step (µs; {summary['steps_traced']} of "
+        f"{summary['steps_written']} steps traced, switch interval {switch_s * 1000:g} ms)",
+        ["stage", "n", "p50", "p99", "max", "slowest 5 % mean", "what"],
+        rows,
+    )
+    c = summary["collections"]
+    print(
+        f"\ncollections during the runs: {c['count']} (gen 0/1/2: "
+        f"{'/'.join(str(v) for v in c['by_generation'].values())}), pause p50 "
+        f"{h.fmt(c['pause']['p50_us'], 1)} µs, max {h.fmt(c['pause']['max_us'], 1)} µs; "
+        f"steps with a collection in flight: {summary['steps_with_gc']}; steps with another "
+        f"thread's write in flight: {summary['steps_with_another_threads_write']} (total p50 "
+        f"{h.fmt(summary['total_p50_with_another_write_us'], 1)} µs against "
+        f"{h.fmt(summary['total_p50_others_us'], 1)} µs)"
+    )
+    print(f"\nwrote {path}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="~1 s per scenario (smoke test)")
@@ -360,8 +563,15 @@ def main(argv: list[str] | None = None) -> int:
         metavar="S",
         help="GIL switch interval in seconds (default: what motion-cockpit sets)",
     )
+    parser.add_argument(
+        "--trace",
+        action="store_true",
+        help="only isolated steps, headless, with checkpoints: where a step's time goes",
+    )
     args = parser.parse_args(argv)
     switch_s = h.use_app_switch_interval(args.switch_interval)
+    if args.trace:
+        return run_trace(args, switch_s)
     rounds = args.rounds or (1 if args.quick else 5)
     ramp_s, steps_s = (0.4, 0.5) if args.quick else (2.0, 4.0)
     machine = h.machine_info()

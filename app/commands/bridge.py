@@ -333,7 +333,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool) -> int:
-    from app.core.engine import CockpitCore, CoreError
+    from app.core.engine import CockpitCore, CoreError, settle_heap
 
     # Events arrive on the input and link threads; they only queue a line. The main thread
     # prints, so a slow or paused stdout never holds up the control path.
@@ -419,6 +419,7 @@ def _run(args: argparse.Namespace, config, signals: SignalPipe, demo_mode: bool)
             )
             print(printable(line, LINE_CHARS), flush=True)  # a device's name is not ours either
     devices_listed.set()
+    settle_heap()  # no full collection over start-up's objects while flying (engine.py)
     input_thread = threading.Thread(target=core.run_input, args=(stop,), name="input")
     input_thread.start()
     started = time.monotonic()

@@ -8,6 +8,7 @@ only ever calls `snapshot()` and the operator commands. No Qt here.
 from __future__ import annotations
 
 import errno
+import gc
 import logging
 import socket
 import threading
@@ -68,6 +69,21 @@ AUTHORITY_TICK_S = 0.02
 # While nothing comes from the devices in FAILSAFE / ESTOP (a lost stick sends no events), the
 # session log still gets a row this often, so the landing or the fall is in it.
 QUIET_LOG_PERIOD_NS = 20_000_000
+
+
+def settle_heap() -> None:
+    """Collect once, then move every object alive now (modules, classes, the window's widgets,
+    the started core) out of the cyclic garbage collector's reach (`gc.freeze()`).
+
+    Call it at start-up once the core is started and before its input thread runs (the bridge,
+    the GUI after each core start): a full collection walks every tracked object while holding
+    the GIL — 60-80 ms with the window's ~100 000 objects, ~10 ms headless — and it comes at a
+    moment nobody chose, stalling the input thread and the window's frame alike. Frozen objects
+    are never walked again; what is made later is collected as usual. Each call first unfreezes
+    and collects, so a core replaced since the last call (a reconnect) is freed, not kept."""
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
 
 
 class CoreError(RuntimeError):
