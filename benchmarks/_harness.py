@@ -309,9 +309,9 @@ def headless_core(
     thread = threading.Thread(target=core.run_input, args=(stop,), name="input", daemon=True)
     try:
         core.add_source(EvdevSource(device, info=info, device_id="bench-stick"))
+        settle_heap()  # as the bridge does before its input thread starts
         if setup is not None:
             setup(core)
-        settle_heap()  # as the bridge does before its input thread starts
         thread.start()
         engage(core, device)
         yield CoreRun(core, device, stop, thread)
@@ -681,9 +681,9 @@ class CheckpointProbes:
             submit(frame, epoch)
             self.submits.append((t0, now(), frame.t_event_ns))
 
-        def send_probe(frame: Any, gen: int, *, keepalive: bool) -> None:
+        def send_probe(frame: Any, gen: int, *, keepalive: bool, **more: Any) -> None:
             t0 = now()
-            send_frame(frame, gen, keepalive=keepalive)
+            send_frame(frame, gen, keepalive=keepalive, **more)
             self.sends.append((t0, now(), keepalive, frame.t_event_ns))
 
         def write_probe(msg: Any) -> bool:

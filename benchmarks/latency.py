@@ -380,6 +380,26 @@ def run_traced(
     return writes, t_end, probes[0]
 
 
+def run_traced_with_gui(
+    vehicle: h.UdpVehicle, profile_path: Path, policy: dict[str, Any], plan: dict
+) -> tuple[np.ndarray, int, h.CheckpointProbes]:
+    """As `run_with_gui`, with checkpoints on the window's core (installed once it runs)."""
+    session = h.WindowSession(vehicle.url, profile_path, policy)
+    try:
+        session.engage()
+        probes = h.CheckpointProbes(session.core)
+        writer = h.EventWriter(session.device, plan)
+        session.run_until(lambda: not writer.running())
+        writes = writer.wait()
+        t_settle = time.monotonic() + 0.1
+        session.run_until(lambda: time.monotonic() >= t_settle)
+        t_end = time.monotonic_ns()
+    finally:
+        session.close()
+    probes.close()
+    return writes, t_end, probes
+
+
 def trace_breakdown(
     writes: np.ndarray, datagrams: np.ndarray, table: np.ndarray, p: h.CheckpointProbes
 ) -> dict[str, list[int]]:
@@ -481,7 +501,9 @@ def run_trace(args: argparse.Namespace, switch_s: float) -> int:
     info = h.bench_device_info()
     vehicle = h.UdpVehicle()
     started = time.monotonic()
-    runs = []
+    runs: dict[str, list[tuple[np.ndarray, h.CheckpointProbes]]] = {"headless": []}
+    if not args.no_gui:
+        runs["window alive"] = []
     with tempfile.TemporaryDirectory(prefix="mc-bench-") as tmp:
         plain = h.bench_profile()
         plain_path = h.write_profile(plain, Path(tmp))
@@ -489,26 +511,30 @@ def run_trace(args: argparse.Namespace, switch_s: float) -> int:
         try:
             for r in range(rounds):
                 plan = make_plan(0.0, steps_s, seed=100 * r + 9, scenarios=("steps",))
-                writes, _t_end, probes = run_traced(
-                    vehicle, plain_path, POLICIES["on-change"], plan
-                )
-                runs.append((writes, probes))
-                print(f"trace round {r + 1}/{rounds}: {writes.shape[0]} steps", flush=True)
+                for where, run in (("headless", run_traced), ("window alive", run_traced_with_gui)):
+                    if where not in runs:
+                        continue
+                    writes, _t_end, probes = run(vehicle, plain_path, POLICIES["on-change"], plan)
+                    runs[where].append((writes, probes))
+                    print(f"trace round {r + 1}/{rounds} {where}: {writes.shape[0]} steps")
         finally:
             datagrams = vehicle.stop()
-    parts: dict[str, list[int]] = {}
-    n_steps = 0
-    for writes, probes in runs:
-        n_steps += int(np.count_nonzero(writes[:, 3] == 4))
-        for key, values in trace_breakdown(writes, datagrams, table, probes).items():
-            parts[key] = parts.get(key, []) + values
-    summary = _trace_summary(parts, n_steps)
-    gcs = [g for _w, p in runs for g in p.gc]
-    summary["collections"] = {
-        "count": len(gcs),
-        "by_generation": {str(g): sum(1 for c in gcs if c[2] == g) for g in (0, 1, 2)},
-        "pause": h.summary_us([b - a for a, b, _g in gcs]),
-    }
+    summaries = {}
+    for where, where_runs in runs.items():
+        parts: dict[str, list[int]] = {}
+        n_steps = 0
+        for writes, probes in where_runs:
+            n_steps += int(np.count_nonzero(writes[:, 3] == 4))
+            for key, values in trace_breakdown(writes, datagrams, table, probes).items():
+                parts[key] = parts.get(key, []) + values
+        summary = _trace_summary(parts, n_steps)
+        gcs = [g for _w, p in where_runs for g in p.gc]
+        summary["collections"] = {
+            "count": len(gcs),
+            "by_generation": {str(g): sum(1 for c in gcs if c[2] == g) for g in (0, 1, 2)},
+            "pause": h.summary_us([b - a for a, b, _g in gcs]),
+        }
+        summaries[where] = summary
     data = {
         "benchmark": "latency-trace",
         "quick": args.quick,
@@ -516,9 +542,16 @@ def run_trace(args: argparse.Namespace, switch_s: float) -> int:
         "wall_time_s": time.monotonic() - started,
         "switch_interval_s": switch_s,
         "config": {"rounds": rounds, "steps_s_per_round": steps_s, "policy": "on-change"},
-        "trace": summary,
+        "trace": summaries,
     }
     path = h.write_json(data, args.json, "latency-trace")
+    for where, summary in summaries.items():
+        _print_trace(where, summary, switch_s)
+    print(f"\nwrote {path}")
+    return 0
+
+
+def _print_trace(where: str, summary: dict[str, Any], switch_s: float) -> None:
     rows = [
         [
             name,
@@ -532,14 +565,14 @@ def run_trace(args: argparse.Namespace, switch_s: float) -> int:
         for name, s in summary["stages"].items()
     ]
     h.print_table(
-        f"Checkpoints of an isolated step (µs; {summary['steps_traced']} of "
+        f"Checkpoints of an isolated step, {where} (µs; {summary['steps_traced']} of "
         f"{summary['steps_written']} steps traced, switch interval {switch_s * 1000:g} ms)",
         ["stage", "n", "p50", "p99", "max", "slowest 5 % mean", "what"],
         rows,
     )
     c = summary["collections"]
     print(
-        f"\ncollections during the runs: {c['count']} (gen 0/1/2: "
+        f"collections during the runs: {c['count']} (gen 0/1/2: "
         f"{'/'.join(str(v) for v in c['by_generation'].values())}), pause p50 "
         f"{h.fmt(c['pause']['p50_us'], 1)} µs, max {h.fmt(c['pause']['max_us'], 1)} µs; "
         f"steps with a collection in flight: {summary['steps_with_gc']}; steps with another "
@@ -547,8 +580,6 @@ def run_trace(args: argparse.Namespace, switch_s: float) -> int:
         f"{h.fmt(summary['total_p50_with_another_write_us'], 1)} µs against "
         f"{h.fmt(summary['total_p50_others_us'], 1)} µs)"
     )
-    print(f"\nwrote {path}")
-    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

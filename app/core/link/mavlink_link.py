@@ -192,6 +192,10 @@ class MavlinkLink:
         self._schedule = SendSchedule(self.policy)
         # _send_lock: pack + socket write + send counters (microseconds).
         self._send_lock = threading.Lock()
+        # (frame, target, message, payload) of the last new frame sent: its keepalives re-pack
+        # that message (new sequence number) instead of encoding the frame again, so the timer
+        # thread holds the GIL for less while the input thread may be waiting for it.
+        self._last_encoded: tuple[ControlFrame, tuple[int, int], Any, dict[str, int]] | None = None
         self._frames_sent = 0
         self._keepalives = 0
         self._superseded = 0
@@ -343,7 +347,7 @@ class MavlinkLink:
         if superseded is not None:
             self._count_superseded(superseded)
         if action == "send":
-            self._send_frame(frame, gen, keepalive=False)
+            self._send_frame(frame, gen, keepalive=False, payload=key[2])
         elif action == "unchanged":
             with self._send_lock:
                 self._unchanged += 1
@@ -375,17 +379,32 @@ class MavlinkLink:
             self._superseded += 1
         self._report(FrameResult(frame, "superseded", protocol=self.protocol))
 
-    def _payload(self, frame: ControlFrame) -> tuple[Any, dict[str, int]]:
+    def _payload(
+        self, frame: ControlFrame, p: dict[str, int] | None = None
+    ) -> tuple[Any, dict[str, int]]:
+        """The message for `frame`; `p`: its payload dict when already computed (`_wire_key`)."""
         mav = self._mav
         if self.protocol == MANUAL_CONTROL:
-            p = manual_control_payload(frame)
+            p = p if p is not None else manual_control_payload(frame)
             return encode_manual_control(mav, self._target[0], p), p
-        p = rc_override_payload(frame, self.rc_map)
+        p = p if p is not None else rc_override_payload(frame, self.rc_map)
         chans = [p.get(f"ch{n}", 0) for n in range(1, 19)]
         return mav.rc_channels_override_encode(self._target[0], self._target[1], *chans), p
 
-    def _send_frame(self, frame: ControlFrame, gen: int, *, keepalive: bool) -> None:
-        msg, payload = self._payload(frame)
+    def _send_frame(
+        self,
+        frame: ControlFrame,
+        gen: int,
+        *,
+        keepalive: bool,
+        payload: dict[str, int] | None = None,
+    ) -> None:
+        target = self._target
+        last = self._last_encoded
+        if keepalive and last is not None and last[0] is frame and last[1] == target:
+            msg, payload = last[2], last[3]  # a repeat: the message object packs with a new seq
+        else:
+            msg, payload = self._payload(frame, payload)
         with self._send_lock:
             if gen != self._schedule.gen or self._conn is None:
                 sent = False
@@ -402,6 +421,8 @@ class MavlinkLink:
                             self._latencies.append(t_sent - frame.t_event_ns)
             if not sent and not keepalive:
                 self._stopped += 1
+        if sent and not keepalive and self._target == target:
+            self._last_encoded = (frame, target, msg, payload)
         with self._cond:
             if sent:
                 self._schedule.sent(frame, gen)
