@@ -15,8 +15,11 @@ over a live evemu stream (`ssh pi evemu-record ... | motion-cockpit bridge --sou
 the writer prints `E:` lines into a pipe that `EvemuSource` reads, with the recorder started 1 s
 and 0.5 s before the app (its queued start-up reports wait in the pipe) or after it.
 
-Run: python benchmarks/latency.py [--quick] [--json PATH] [--no-gui]. It measures; it never
-changes the app's defaults, and a missed target is printed as missed.
+Run: python benchmarks/latency.py [--quick] [--json PATH] [--no-gui] [--rounds N]. It measures;
+it never changes the app's defaults, and a missed target is printed as missed. The window-alive
+run is part of every round. `--trace` runs isolated steps only (headless and with the window)
+with checkpoints along read → pipeline → safety → encode → sendto, to show where a step's time
+goes.
 """
 
 from __future__ import annotations
@@ -46,6 +49,12 @@ POLICIES: dict[str, dict[str, Any]] = {
     "on-change-no-keepalive": {"send_mode": "on-change", "rate_cap_hz": 250.0, "keepalive_hz": 0.0},
 }
 SCENARIOS = ("ramp-1k", "ramp-125", "steps")
+GUI_SCENARIOS = ("ramp-1k", "steps")
+# Issue 23's control-path targets (ms): headless steps, and the window alive.
+STEPS_P50_MS = 0.3
+STEPS_P99_MS = 1.0
+GUI_STEPS_P99_MS = 2.0
+GUI_ADDS_P99_MS = 1.0  # the window may add at most this at p99 (steps and the 1 kHz stick)
 # evemu-stream runs: how long the recorder ran before the app read the pipe (None: after it).
 EVEMU_STREAMS: dict[str, float | None] = {
     "evemu, recorder 1 s before": 1.0,
@@ -286,6 +295,17 @@ def run_with_gui(
     finally:
         session.close()
     return writes, t_end, view
+
+
+def _gui_view(views: list[dict[str, Any]]) -> dict[str, Any]:
+    """The window-alive rounds' link views as one: refreshes summed, the rest per round."""
+    hz = [v["gui_refresh_hz"] for v in views if v.get("gui_refresh_hz")]
+    return {
+        **views[-1],
+        "gui_refreshes": sum(v["gui_refreshes"] for v in views),
+        "gui_refresh_hz": sum(hz) / len(hz) if hz else None,
+        "rounds": views,
+    }
 
 
 def _link_view(stats: Any) -> dict[str, Any]:
@@ -615,6 +635,7 @@ def main(argv: list[str] | None = None) -> int:
     gui_error: str | None = None
     evemu_runs: dict[str, list[tuple[np.ndarray, int]]] = {}
     evemu_views: dict[str, list[dict[str, Any]]] = {}
+    gui_views: list[dict[str, Any]] = []
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="mc-bench-") as tmp:
         plain = h.bench_profile()
@@ -643,17 +664,23 @@ def main(argv: list[str] | None = None) -> int:
                     evemu_runs.setdefault(name, []).append((writes, t_end))
                     evemu_views.setdefault(name, []).append(view)
                     print(f"round {r + 1}/{rounds} {name}: {writes.shape[0]} steps", flush=True)
+                if not args.no_gui:
+                    # The window alive in every round, so it meets the same minutes of the
+                    # machine as the headless policies (the GUI-alive p99 needs the steps).
+                    plan = make_plan(ramp_s, steps_s, seed=100 * r + 11, scenarios=GUI_SCENARIOS)
+                    writes, t_end, view = run_with_gui(
+                        vehicle, plain_path, POLICIES["on-change"], plan
+                    )
+                    extra.setdefault("_gui", []).append((writes, t_end))
+                    gui_views.append(view)
+                    print(f"round {r + 1}/{rounds} window alive: {writes.shape[0]} reports")
             plan = make_plan(ramp_s, steps_s, seed=7, scenarios=("ramp-1k", "steps"))
             writes, t_end, view = run_headless(vehicle, filtered_path, POLICIES["on-change"], plan)
             extra["_filtered"] = [(writes, t_end)]
             extra_views["filtered"] = view
             print("shipped 1€ filter run done", flush=True)
-            if not args.no_gui:
-                plan = make_plan(ramp_s * 2, steps_s, seed=11, scenarios=("ramp-1k", "steps"))
-                writes, t_end, view = run_with_gui(vehicle, plain_path, POLICIES["on-change"], plan)
-                extra["_gui"] = [(writes, t_end)]
-                extra_views["gui"] = view
-                print("run with the window alive done", flush=True)
+            if gui_views:
+                extra_views["gui"] = _gui_view(gui_views)
         finally:
             datagrams = vehicle.stop()
     cap_ns = int(1e9 / POLICIES["on-change"]["rate_cap_hz"])
@@ -708,6 +735,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     data["ratios"] = _ratios(results)
     data["targets"] = _targets(results, side, evemu_results)
+    data["scenario_targets"] = _scenario_targets(results, side)
     path = h.write_json(data, args.json, "latency")
     _print(data)
     print(f"\nwrote {path}")
@@ -740,8 +768,20 @@ def _targets(
     def add(name: str, target: str, measured: float | None, met: bool | None) -> None:
         out.append({"target": name, "bound": target, "measured": measured, "met": met})
 
+    p50 = base.get("steps", {}).get("p50_ms")
+    add(
+        "isolated steps p50 (on-change)",
+        f"≤ {STEPS_P50_MS:g} ms",
+        p50,
+        None if p50 is None else p50 <= STEPS_P50_MS,
+    )
     p99 = base.get("steps", {}).get("p99_ms")
-    add("isolated steps p99 (on-change)", "< 1 ms", p99, None if p99 is None else p99 < 1.0)
+    add(
+        "isolated steps p99 (on-change)",
+        f"≤ {STEPS_P99_MS:g} ms",
+        p99,
+        None if p99 is None else p99 <= STEPS_P99_MS,
+    )
     for scenario in ("ramp-1k", "ramp-125"):
         p99 = base.get(scenario, {}).get("p99_ms")
         add(
@@ -772,15 +812,70 @@ def _targets(
         )
     gui = side.get("gui")
     if gui is not None:
-        for scenario in ("ramp-1k", "steps"):
+        g = gui.get("steps", {}).get("p99_ms")
+        add(
+            "isolated steps p99, window alive",
+            f"≤ {GUI_STEPS_P99_MS:g} ms",
+            g,
+            None if g is None else g <= GUI_STEPS_P99_MS,
+        )
+        for scenario in GUI_SCENARIOS:
             g = gui.get(scenario, {}).get("p99_ms")
             b = base.get(scenario, {}).get("p99_ms")
+            diff = None if g is None or b is None else g - b
             add(
-                f"{scenario} p99 with the window alive vs headless",
-                "no added latency (within 1 ms of headless p99)",
-                g,
-                None if g is None or b is None else g <= b + 1.0,
+                f"{scenario} p99, window alive minus headless",
+                f"≤ {GUI_ADDS_P99_MS:g} ms (the window adds at most that)",
+                diff,
+                None if diff is None else diff <= GUI_ADDS_P99_MS,
             )
+    return out
+
+
+def _scenario_targets(results: dict[str, Any], side: dict[str, Any]) -> list[dict[str, Any]]:
+    """p50 / p99 per control-path scenario against its issue-23 bound (None: no bound)."""
+    base = results["on-change"]
+    cap_ms = 1000.0 / POLICIES["on-change"]["rate_cap_hz"]
+    rows = [
+        ("headless", "steps", base.get("steps"), STEPS_P50_MS, STEPS_P99_MS),
+        ("headless", "ramp-1k", base.get("ramp-1k"), None, cap_ms + 1.0),
+        ("headless", "ramp-125", base.get("ramp-125"), None, cap_ms + 1.0),
+    ]
+    gui = side.get("gui")
+    if gui is not None:
+        b = base.get("ramp-1k", {}).get("p99_ms")
+        rows += [
+            ("window alive", "steps", gui.get("steps"), None, GUI_STEPS_P99_MS),
+            (
+                "window alive",
+                "ramp-1k",
+                gui.get("ramp-1k"),
+                None,
+                None if b is None else b + GUI_ADDS_P99_MS,
+            ),
+        ]
+    out = []
+    for where, scenario, res, p50_bound, p99_bound in rows:
+        if not res:
+            continue
+        p50, p99 = res.get("p50_ms"), res.get("p99_ms")
+        checks = [
+            v <= bound
+            for v, bound in ((p50, p50_bound), (p99, p99_bound))
+            if bound is not None and v is not None
+        ]
+        out.append(
+            {
+                "where": where,
+                "scenario": scenario,
+                "n": res.get("n"),
+                "p50_ms": p50,
+                "p99_ms": p99,
+                "p50_bound_ms": p50_bound,
+                "p99_bound_ms": p99_bound,
+                "met": all(checks) if checks else None,
+            }
+        )
     return out
 
 
@@ -853,6 +948,25 @@ def _print(data: dict[str, Any]) -> None:
         for t in data["targets"]
     ]
     h.print_table("Targets", ["target", "bound", "measured", "result"], trows)
+    srows = [
+        [
+            t["where"],
+            t["scenario"],
+            str(t["n"]),
+            h.fmt(t["p50_ms"]),
+            "—" if t["p50_bound_ms"] is None else f"≤ {t['p50_bound_ms']:g}",
+            h.fmt(t["p99_ms"]),
+            "—" if t["p99_bound_ms"] is None else f"≤ {t['p99_bound_ms']:.3g}",
+            verdict.get(t["met"], "—"),
+        ]
+        for t in data.get("scenario_targets", [])
+    ]
+    h.print_table(
+        f"Control path per scenario (on-change; load {data['machine']['loadavg_at_start'][0]:.2f}"
+        " at the start)",
+        ["where", "scenario", "n", "p50 ms", "p50 target", "p99 ms", "p99 target", "result"],
+        srows,
+    )
 
 
 if __name__ == "__main__":
