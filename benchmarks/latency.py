@@ -15,8 +15,11 @@ over a live evemu stream (`ssh pi evemu-record ... | motion-cockpit bridge --sou
 the writer prints `E:` lines into a pipe that `EvemuSource` reads, with the recorder started 1 s
 and 0.5 s before the app (its queued start-up reports wait in the pipe) or after it.
 
-Run: python benchmarks/latency.py [--quick] [--json PATH] [--no-gui]. It measures; it never
-changes the app's defaults, and a missed target is printed as missed.
+Run: python benchmarks/latency.py [--quick] [--json PATH] [--no-gui] [--rounds N]. It measures;
+it never changes the app's defaults, and a missed target is printed as missed. The window-alive
+run is part of every round. `--trace` runs isolated steps only (headless and with the window)
+with checkpoints along read → pipeline → safety → encode → sendto, to show where a step's time
+goes.
 """
 
 from __future__ import annotations
@@ -46,6 +49,12 @@ POLICIES: dict[str, dict[str, Any]] = {
     "on-change-no-keepalive": {"send_mode": "on-change", "rate_cap_hz": 250.0, "keepalive_hz": 0.0},
 }
 SCENARIOS = ("ramp-1k", "ramp-125", "steps")
+GUI_SCENARIOS = ("ramp-1k", "steps")
+# Issue 23's control-path targets (ms): headless steps, and the window alive.
+STEPS_P50_MS = 0.3
+STEPS_P99_MS = 1.0
+GUI_STEPS_P99_MS = 2.0
+GUI_ADDS_P99_MS = 1.0  # the window may add at most this at p99 (steps and the 1 kHz stick)
 # evemu-stream runs: how long the recorder ran before the app read the pipe (None: after it).
 EVEMU_STREAMS: dict[str, float | None] = {
     "evemu, recorder 1 s before": 1.0,
@@ -288,6 +297,17 @@ def run_with_gui(
     return writes, t_end, view
 
 
+def _gui_view(views: list[dict[str, Any]]) -> dict[str, Any]:
+    """The window-alive rounds' link views as one: refreshes summed, the rest per round."""
+    hz = [v["gui_refresh_hz"] for v in views if v.get("gui_refresh_hz")]
+    return {
+        **views[-1],
+        "gui_refreshes": sum(v["gui_refreshes"] for v in views),
+        "gui_refresh_hz": sum(hz) / len(hz) if hz else None,
+        "rounds": views,
+    }
+
+
 def _link_view(stats: Any) -> dict[str, Any]:
     """The app's own view: event read → sendto (LinkStats over its last 2000 frames)."""
     return {
@@ -348,6 +368,240 @@ def _ratio(a: float | None, b: float | None) -> float | None:
     return a / b if a is not None and b else None
 
 
+# ------------------------------------------------------------------ checkpoint trace (--trace)
+TRACE_STAGES = (
+    ("wake", "write → the input loop's wait returns (kernel wake-up + GIL)"),
+    ("read", "wait returned → events read and stamped"),
+    ("pipeline", "read stamp → the frame's decision starts (pipeline, batch, round flush)"),
+    ("safety", "decision starts → link.submit (safety authority)"),
+    ("schedule", "link.submit → send starts (wire key, send policy)"),
+    ("encode", "send starts → write starts (payload encode, send lock)"),
+    ("sendto", "write: pack + sendto (the kernel delivers and wakes the vehicle inside it)"),
+    ("deliver", "sendto returned → vehicle's recvfrom returned (negative: woke inside sendto)"),
+    ("total", "write → vehicle's recvfrom (what the latency tables measure)"),
+    ("after_send", "sendto returned → the input thread waits again (rest of the round)"),
+)
+
+
+def run_traced(
+    vehicle: h.UdpVehicle, profile_path: Path, policy: dict[str, Any], plan: dict
+) -> tuple[np.ndarray, int, h.CheckpointProbes]:
+    probes: list[h.CheckpointProbes] = []
+
+    def install(core: Any) -> None:
+        probes.append(h.CheckpointProbes(core))
+
+    with h.headless_core(vehicle.url, profile_path, policy, setup=install) as run:
+        writer = h.EventWriter(run.device, plan)
+        writes = writer.wait()
+        time.sleep(0.1)
+        t_end = time.monotonic_ns()
+    probes[0].close()
+    return writes, t_end, probes[0]
+
+
+def run_traced_with_gui(
+    vehicle: h.UdpVehicle, profile_path: Path, policy: dict[str, Any], plan: dict
+) -> tuple[np.ndarray, int, h.CheckpointProbes]:
+    """As `run_with_gui`, with checkpoints on the window's core (installed once it runs)."""
+    session = h.WindowSession(vehicle.url, profile_path, policy)
+    try:
+        session.engage()
+        probes = h.CheckpointProbes(session.core)
+        writer = h.EventWriter(session.device, plan)
+        session.run_until(lambda: not writer.running())
+        writes = writer.wait()
+        t_settle = time.monotonic() + 0.1
+        session.run_until(lambda: time.monotonic() >= t_settle)
+        t_end = time.monotonic_ns()
+    finally:
+        session.close()
+    probes.close()
+    return writes, t_end, probes
+
+
+def trace_breakdown(
+    writes: np.ndarray, datagrams: np.ndarray, table: np.ndarray, p: h.CheckpointProbes
+) -> dict[str, list[int]]:
+    """Per isolated step, the time spent in each stage of TRACE_STAGES (ns), plus flags of what
+    else happened meanwhile: a collection (`gc`), another thread's write (`other_write`)."""
+    steps = writes[writes[:, 3] == 4]
+    polls = np.asarray([r[1] for r in p.polls if r[2] > 0], dtype=np.int64)
+    wait_starts = np.asarray([r[0] for r in p.polls], dtype=np.int64)
+    by_event: dict[str, dict[int, tuple]] = {"decide": {}, "submit": {}, "send": {}}
+    for t0, t1, ev in p.decides:
+        by_event["decide"].setdefault(ev, (t0, t1))
+    for t0, t1, ev in p.submits:
+        by_event["submit"].setdefault(ev, (t0, t1))
+    for t0, t1, keepalive, ev in p.sends:
+        if not keepalive:
+            by_event["send"].setdefault(ev, (t0, t1))
+    reads = np.asarray(sorted({r[1] for r in p.batches}), dtype=np.int64)
+    write_starts = np.asarray([w[0] for w in p.writes], dtype=np.int64)
+    dg = datagrams[np.argsort(datagrams[:, 0], kind="stable")]
+    out: dict[str, list[int]] = {name: [] for name, _ in TRACE_STAGES}
+    out.update(gc=[], other_write=[], step_index=[])
+    input_ident = None
+    for k in range(steps.shape[0]):
+        t_w, value = int(steps[k, 0]), int(steps[k, 1])
+        i = int(np.searchsorted(polls, t_w))
+        j = int(np.searchsorted(reads, t_w))
+        if i >= polls.size or j >= reads.size:
+            continue
+        t_poll, t_read = int(polls[i]), int(reads[j])
+        dec, sub, snd = (by_event[n].get(t_read) for n in ("decide", "submit", "send"))
+        if dec is None or sub is None or snd is None:
+            continue  # not sent on this event (deferred by the rate cap: the timer sent it)
+        w = int(np.searchsorted(write_starts, snd[0]))
+        if w >= write_starts.size:
+            continue
+        wr = p.writes[w]
+        input_ident = wr[2] if input_ident is None else input_ident
+        hit = np.flatnonzero((dg[:, 0] >= t_w) & (dg[:, 3] == table[value]))
+        if hit.size == 0:
+            continue
+        t_recv = int(dg[hit[0], 0])
+        n = int(np.searchsorted(wait_starts, wr[1]))
+        t_wait = int(wait_starts[n]) if n < wait_starts.size else wr[1]
+        for name, value_ns in (
+            ("wake", t_poll - t_w),
+            ("read", t_read - t_poll),
+            ("pipeline", dec[0] - t_read),
+            ("safety", sub[0] - dec[0]),
+            ("schedule", snd[0] - sub[0]),
+            ("encode", wr[0] - snd[0]),
+            ("sendto", wr[1] - wr[0]),
+            ("deliver", t_recv - wr[1]),
+            ("total", t_recv - t_w),
+            ("after_send", t_wait - wr[1]),
+        ):
+            out[name].append(int(value_ns))
+        out["gc"].append(int(any(a < t_recv and b > t_w for a, b, _g in p.gc)))
+        out["other_write"].append(
+            int(any(a < t_recv and b > t_w and ident != wr[2] for a, b, ident in p.writes))
+        )
+        out["step_index"].append(k)
+    return out
+
+
+def _trace_summary(parts: dict[str, list[int]], n_steps: int) -> dict[str, Any]:
+    total = np.asarray(parts["total"], dtype=np.float64)
+    slow = total >= np.percentile(total, 95) if total.size else np.zeros(0, dtype=bool)
+    stages = {}
+    for name, text in TRACE_STAGES:
+        values = np.asarray(parts[name], dtype=np.int64)
+        stages[name] = {
+            "what": text,
+            **h.summary_us(values),
+            "slowest_5pct_mean_us": float(values[slow].mean() / 1e3) if slow.any() else None,
+        }
+    gc_flags = np.asarray(parts["gc"], dtype=bool)
+    other = np.asarray(parts["other_write"], dtype=bool)
+    return {
+        "steps_written": n_steps,
+        "steps_traced": int(total.size),
+        "stages": stages,
+        "steps_with_gc": int(gc_flags.sum()),
+        "steps_with_another_threads_write": int(other.sum()),
+        "total_p99_with_gc_us": float(np.percentile(total[gc_flags], 99) / 1e3)
+        if gc_flags.any()
+        else None,
+        "total_p50_with_another_write_us": float(np.median(total[other]) / 1e3)
+        if other.any()
+        else None,
+        "total_p50_others_us": float(np.median(total[~other]) / 1e3) if (~other).any() else None,
+    }
+
+
+def run_trace(args: argparse.Namespace, switch_s: float) -> int:
+    """Isolated steps only, on-change policy, a fresh core per round, with checkpoints."""
+    rounds = args.rounds or (1 if args.quick else 5)
+    steps_s = 0.5 if args.quick else 4.0
+    machine = h.machine_info()
+    info = h.bench_device_info()
+    vehicle = h.UdpVehicle()
+    started = time.monotonic()
+    runs: dict[str, list[tuple[np.ndarray, h.CheckpointProbes]]] = {"headless": []}
+    if not args.no_gui:
+        runs["window alive"] = []
+    with tempfile.TemporaryDirectory(prefix="mc-bench-") as tmp:
+        plain = h.bench_profile()
+        plain_path = h.write_profile(plain, Path(tmp))
+        table = h.roll_table(info, plain)
+        try:
+            for r in range(rounds):
+                plan = make_plan(0.0, steps_s, seed=100 * r + 9, scenarios=("steps",))
+                for where, run in (("headless", run_traced), ("window alive", run_traced_with_gui)):
+                    if where not in runs:
+                        continue
+                    writes, _t_end, probes = run(vehicle, plain_path, POLICIES["on-change"], plan)
+                    runs[where].append((writes, probes))
+                    print(f"trace round {r + 1}/{rounds} {where}: {writes.shape[0]} steps")
+        finally:
+            datagrams = vehicle.stop()
+    summaries = {}
+    for where, where_runs in runs.items():
+        parts: dict[str, list[int]] = {}
+        n_steps = 0
+        for writes, probes in where_runs:
+            n_steps += int(np.count_nonzero(writes[:, 3] == 4))
+            for key, values in trace_breakdown(writes, datagrams, table, probes).items():
+                parts[key] = parts.get(key, []) + values
+        summary = _trace_summary(parts, n_steps)
+        gcs = [g for _w, p in where_runs for g in p.gc]
+        summary["collections"] = {
+            "count": len(gcs),
+            "by_generation": {str(g): sum(1 for c in gcs if c[2] == g) for g in (0, 1, 2)},
+            "pause": h.summary_us([b - a for a, b, _g in gcs]),
+        }
+        summaries[where] = summary
+    data = {
+        "benchmark": "latency-trace",
+        "quick": args.quick,
+        "machine": machine,
+        "wall_time_s": time.monotonic() - started,
+        "switch_interval_s": switch_s,
+        "config": {"rounds": rounds, "steps_s_per_round": steps_s, "policy": "on-change"},
+        "trace": summaries,
+    }
+    path = h.write_json(data, args.json, "latency-trace")
+    for where, summary in summaries.items():
+        _print_trace(where, summary, switch_s)
+    print(f"\nwrote {path}")
+    return 0
+
+
+def _print_trace(where: str, summary: dict[str, Any], switch_s: float) -> None:
+    rows = [
+        [
+            name,
+            str(s["n"]),
+            h.fmt(s["p50_us"], 1),
+            h.fmt(s["p99_us"], 1),
+            h.fmt(s["max_us"], 1),
+            h.fmt(s["slowest_5pct_mean_us"], 1),
+            s["what"],
+        ]
+        for name, s in summary["stages"].items()
+    ]
+    h.print_table(
+        f"Checkpoints of an isolated step, {where} (µs; {summary['steps_traced']} of "
+        f"{summary['steps_written']} steps traced, switch interval {switch_s * 1000:g} ms)",
+        ["stage", "n", "p50", "p99", "max", "slowest 5 % mean", "what"],
+        rows,
+    )
+    c = summary["collections"]
+    print(
+        f"collections during the runs: {c['count']} (gen 0/1/2: "
+        f"{'/'.join(str(v) for v in c['by_generation'].values())}), pause p50 "
+        f"{h.fmt(c['pause']['p50_us'], 1)} µs, max {h.fmt(c['pause']['max_us'], 1)} µs; "
+        f"steps with a collection in flight: {summary['steps_with_gc']}; steps with another "
+        f"thread's write in flight: {summary['steps_with_another_threads_write']} (total p50 "
+        f"{h.fmt(summary['total_p50_with_another_write_us'], 1)} µs against "
+        f"{h.fmt(summary['total_p50_others_us'], 1)} µs)"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="~1 s per scenario (smoke test)")
@@ -360,8 +614,15 @@ def main(argv: list[str] | None = None) -> int:
         metavar="S",
         help="GIL switch interval in seconds (default: what motion-cockpit sets)",
     )
+    parser.add_argument(
+        "--trace",
+        action="store_true",
+        help="only isolated steps, headless, with checkpoints: where a step's time goes",
+    )
     args = parser.parse_args(argv)
     switch_s = h.use_app_switch_interval(args.switch_interval)
+    if args.trace:
+        return run_trace(args, switch_s)
     rounds = args.rounds or (1 if args.quick else 5)
     ramp_s, steps_s = (0.4, 0.5) if args.quick else (2.0, 4.0)
     machine = h.machine_info()
@@ -374,6 +635,7 @@ def main(argv: list[str] | None = None) -> int:
     gui_error: str | None = None
     evemu_runs: dict[str, list[tuple[np.ndarray, int]]] = {}
     evemu_views: dict[str, list[dict[str, Any]]] = {}
+    gui_views: list[dict[str, Any]] = []
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="mc-bench-") as tmp:
         plain = h.bench_profile()
@@ -402,17 +664,23 @@ def main(argv: list[str] | None = None) -> int:
                     evemu_runs.setdefault(name, []).append((writes, t_end))
                     evemu_views.setdefault(name, []).append(view)
                     print(f"round {r + 1}/{rounds} {name}: {writes.shape[0]} steps", flush=True)
+                if not args.no_gui:
+                    # The window alive in every round, so it meets the same minutes of the
+                    # machine as the headless policies (the GUI-alive p99 needs the steps).
+                    plan = make_plan(ramp_s, steps_s, seed=100 * r + 11, scenarios=GUI_SCENARIOS)
+                    writes, t_end, view = run_with_gui(
+                        vehicle, plain_path, POLICIES["on-change"], plan
+                    )
+                    extra.setdefault("_gui", []).append((writes, t_end))
+                    gui_views.append(view)
+                    print(f"round {r + 1}/{rounds} window alive: {writes.shape[0]} reports")
             plan = make_plan(ramp_s, steps_s, seed=7, scenarios=("ramp-1k", "steps"))
             writes, t_end, view = run_headless(vehicle, filtered_path, POLICIES["on-change"], plan)
             extra["_filtered"] = [(writes, t_end)]
             extra_views["filtered"] = view
             print("shipped 1€ filter run done", flush=True)
-            if not args.no_gui:
-                plan = make_plan(ramp_s * 2, steps_s, seed=11, scenarios=("ramp-1k", "steps"))
-                writes, t_end, view = run_with_gui(vehicle, plain_path, POLICIES["on-change"], plan)
-                extra["_gui"] = [(writes, t_end)]
-                extra_views["gui"] = view
-                print("run with the window alive done", flush=True)
+            if gui_views:
+                extra_views["gui"] = _gui_view(gui_views)
         finally:
             datagrams = vehicle.stop()
     cap_ns = int(1e9 / POLICIES["on-change"]["rate_cap_hz"])
@@ -467,6 +735,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     data["ratios"] = _ratios(results)
     data["targets"] = _targets(results, side, evemu_results)
+    data["scenario_targets"] = _scenario_targets(results, side)
     path = h.write_json(data, args.json, "latency")
     _print(data)
     print(f"\nwrote {path}")
@@ -499,8 +768,20 @@ def _targets(
     def add(name: str, target: str, measured: float | None, met: bool | None) -> None:
         out.append({"target": name, "bound": target, "measured": measured, "met": met})
 
+    p50 = base.get("steps", {}).get("p50_ms")
+    add(
+        "isolated steps p50 (on-change)",
+        f"≤ {STEPS_P50_MS:g} ms",
+        p50,
+        None if p50 is None else p50 <= STEPS_P50_MS,
+    )
     p99 = base.get("steps", {}).get("p99_ms")
-    add("isolated steps p99 (on-change)", "< 1 ms", p99, None if p99 is None else p99 < 1.0)
+    add(
+        "isolated steps p99 (on-change)",
+        f"≤ {STEPS_P99_MS:g} ms",
+        p99,
+        None if p99 is None else p99 <= STEPS_P99_MS,
+    )
     for scenario in ("ramp-1k", "ramp-125"):
         p99 = base.get(scenario, {}).get("p99_ms")
         add(
@@ -531,15 +812,70 @@ def _targets(
         )
     gui = side.get("gui")
     if gui is not None:
-        for scenario in ("ramp-1k", "steps"):
+        g = gui.get("steps", {}).get("p99_ms")
+        add(
+            "isolated steps p99, window alive",
+            f"≤ {GUI_STEPS_P99_MS:g} ms",
+            g,
+            None if g is None else g <= GUI_STEPS_P99_MS,
+        )
+        for scenario in GUI_SCENARIOS:
             g = gui.get(scenario, {}).get("p99_ms")
             b = base.get(scenario, {}).get("p99_ms")
+            diff = None if g is None or b is None else g - b
             add(
-                f"{scenario} p99 with the window alive vs headless",
-                "no added latency (within 1 ms of headless p99)",
-                g,
-                None if g is None or b is None else g <= b + 1.0,
+                f"{scenario} p99, window alive minus headless",
+                f"≤ {GUI_ADDS_P99_MS:g} ms (the window adds at most that)",
+                diff,
+                None if diff is None else diff <= GUI_ADDS_P99_MS,
             )
+    return out
+
+
+def _scenario_targets(results: dict[str, Any], side: dict[str, Any]) -> list[dict[str, Any]]:
+    """p50 / p99 per control-path scenario against its issue-23 bound (None: no bound)."""
+    base = results["on-change"]
+    cap_ms = 1000.0 / POLICIES["on-change"]["rate_cap_hz"]
+    rows = [
+        ("headless", "steps", base.get("steps"), STEPS_P50_MS, STEPS_P99_MS),
+        ("headless", "ramp-1k", base.get("ramp-1k"), None, cap_ms + 1.0),
+        ("headless", "ramp-125", base.get("ramp-125"), None, cap_ms + 1.0),
+    ]
+    gui = side.get("gui")
+    if gui is not None:
+        b = base.get("ramp-1k", {}).get("p99_ms")
+        rows += [
+            ("window alive", "steps", gui.get("steps"), None, GUI_STEPS_P99_MS),
+            (
+                "window alive",
+                "ramp-1k",
+                gui.get("ramp-1k"),
+                None,
+                None if b is None else b + GUI_ADDS_P99_MS,
+            ),
+        ]
+    out = []
+    for where, scenario, res, p50_bound, p99_bound in rows:
+        if not res:
+            continue
+        p50, p99 = res.get("p50_ms"), res.get("p99_ms")
+        checks = [
+            v <= bound
+            for v, bound in ((p50, p50_bound), (p99, p99_bound))
+            if bound is not None and v is not None
+        ]
+        out.append(
+            {
+                "where": where,
+                "scenario": scenario,
+                "n": res.get("n"),
+                "p50_ms": p50,
+                "p99_ms": p99,
+                "p50_bound_ms": p50_bound,
+                "p99_bound_ms": p99_bound,
+                "met": all(checks) if checks else None,
+            }
+        )
     return out
 
 
@@ -612,6 +948,25 @@ def _print(data: dict[str, Any]) -> None:
         for t in data["targets"]
     ]
     h.print_table("Targets", ["target", "bound", "measured", "result"], trows)
+    srows = [
+        [
+            t["where"],
+            t["scenario"],
+            str(t["n"]),
+            h.fmt(t["p50_ms"]),
+            "—" if t["p50_bound_ms"] is None else f"≤ {t['p50_bound_ms']:g}",
+            h.fmt(t["p99_ms"]),
+            "—" if t["p99_bound_ms"] is None else f"≤ {t['p99_bound_ms']:.3g}",
+            verdict.get(t["met"], "—"),
+        ]
+        for t in data.get("scenario_targets", [])
+    ]
+    h.print_table(
+        f"Control path per scenario (on-change; load {data['machine']['loadavg_at_start'][0]:.2f}"
+        " at the start)",
+        ["where", "scenario", "n", "p50 ms", "p50 target", "p99 ms", "p99 target", "result"],
+        srows,
+    )
 
 
 if __name__ == "__main__":
