@@ -17,6 +17,7 @@ alternate ticks, so no tick repaints both. Widgets on hidden tabs are not touche
 
 from __future__ import annotations
 
+import gc
 import logging
 import time
 from collections.abc import Callable
@@ -76,6 +77,14 @@ __all__ = ["DEMO_MODE_TEXT", "NO_MOTION_TEXT", "MainWindow", "StartOptions"]
 log = logging.getLogger(__name__)
 
 REFRESH_HZ = 60
+# Nothing moves (disengaged, disarmed, sticks and horizon still, no playback) for IDLE_AFTER_S:
+# the refresh drops to IDLE_REFRESH_HZ; the first movement seen, or any core event (a state
+# change, the e-stop, a lost link or device, an arm), brings 60 Hz back at once.
+IDLE_REFRESH_HZ = 10
+IDLE_AFTER_S = 1.0
+# The link's statistics (latency, send rate, frames sent) change every frame and cannot be read
+# at 60 Hz: their numbers are shown at NUMBERS_HZ.
+NUMBERS_HZ = 10
 # The pyqtgraph views redraw every PLOT_DIVIDER-th tick (60 / 2 = 30 Hz), the time plot and the
 # tuning marker on different ticks; everything else updates every tick.
 PLOT_DIVIDER = 2
@@ -89,6 +98,12 @@ BAR_LABELS = {
 }
 TOE_BRAKES = ("toe_brake_left", "toe_brake_right")
 STATUS_MESSAGE_MS = 8000
+# Once a core runs (its first refresh; with MainWindow.freeze_heap, as the app runs), the
+# objects built so far are moved out of the garbage collector's reach: a full collection of
+# the ~100,000 objects the window, pymavlink and pyqtgraph make took 58-66 ms holding the GIL
+# (the single 46-76 ms frames, and a stall of the input thread too); after gc.freeze() it
+# takes well under a millisecond.
+GC_FREEZE_AFTER_MS = 1000
 MINIMUM_SIZE = (1024, 600)  # a 7" cockpit panel
 ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
 NO_CORE_STATE = "NO CONTROL CORE"
@@ -125,6 +140,13 @@ class CoreEvents(QObject):
         self.event.emit(kind, payload)
 
 
+def freeze_heap() -> None:
+    """Collect the young generations (cheap), then freeze every object alive now: the full
+    collections that follow skip them (the window's widgets, the imported modules, the core)."""
+    gc.collect(1)
+    gc.freeze()
+
+
 def _command_text(payload: object) -> str:
     """('arm', CommandResult(text='arming accepted: ...')) → 'arm: arming accepted: ...'."""
     if isinstance(payload, tuple) and len(payload) == 2:
@@ -137,6 +159,10 @@ class MainWindow(QMainWindow):
     """`core_factory(CoreConfig) -> CockpitCore`; tests may pass their own."""
 
     core_started = Signal()
+    # The app's entry sets it (app.commands.gui): each core's start-up objects are frozen
+    # (freeze_heap). Off by default: a test process that builds many windows must not keep
+    # the garbage of the earlier ones.
+    freeze_heap = False
 
     def __init__(
         self,
@@ -164,6 +190,11 @@ class MainWindow(QMainWindow):
         self._blanked = False
         self.playback: Any | None = None  # app.widgets.playback.LogPlayback when a log is open
         self.refresh_count = 0
+        self._heap_frozen_for: Any | None = None  # the core whose start-up objects are frozen
+        self._motion_key: tuple = ()
+        self._still_since = 0.0
+        self.idle = False  # the refresh runs at IDLE_REFRESH_HZ: nothing moves
+        self._numbers_at = 0.0
 
         self.setWindowTitle("Motion Cockpit")
         self.setObjectName("motion-cockpit")
@@ -549,6 +580,8 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(f"{what} refused: {result.reason}", STATUS_MESSAGE_MS)
 
     def _on_core_event(self, kind: str, payload: object) -> None:
+        if self.idle:
+            self.wake()  # a state change is shown now, not at the idle rate
         if kind == "statustext":  # the vehicle's words: shown, never obeyed (printable)
             text = printable(getattr(payload, "text", str(payload)))
             held = self._events.vehicle_lines.held_back()
@@ -662,11 +695,16 @@ class MainWindow(QMainWindow):
             self._refresh_playback()
         core = self.core
         if core is None or not self._core_alive(core):
+            if self.idle:
+                self.wake()  # NO CONTROL CORE is shown at once
             if self.playback is None or core is not None:
                 self._show_no_core(core)
             return
         snap = core.snapshot()
         self._blanked = False
+        if self.freeze_heap and self._heap_frozen_for is not core:
+            self._heap_frozen_for = core
+            QTimer.singleShot(GC_FREEZE_AFTER_MS, freeze_heap)
         if self.playback is None:
             self._refresh_controls(snap)
         self._refresh_devices(snap.devices)
@@ -700,7 +738,9 @@ class MainWindow(QMainWindow):
         self._show_vehicle_status(snap.vehicle, control)
         self._refresh_mode_names(core, snap.vehicle)
         stats = snap.link
-        if stats is not None:
+        now = time.monotonic()
+        if stats is not None and now - self._numbers_at >= 1.0 / NUMBERS_HZ:
+            self._numbers_at = now
             self.link.set_values(
                 p50_ms=stats.latency_p50_ms,
                 p99_ms=stats.latency_p99_ms,
@@ -728,6 +768,50 @@ class MainWindow(QMainWindow):
                 self.motion_panel.update_snapshot(snap.motion)
         if self.refresh_count % PLOT_DIVIDER == 1:
             self.tuning.refresh(snap)
+        self._pace(snap)
+
+    # ------------------------------------------------------------------ refresh rate
+    def _pace(self, snap: Any) -> None:
+        """60 Hz while anything moves or the vehicle could fly; IDLE_REFRESH_HZ once nothing
+        has moved for IDLE_AFTER_S while disengaged and disarmed."""
+        frame, vehicle = snap.frame, snap.vehicle
+        sticks = (
+            ()
+            if frame is None
+            else (
+                round(frame.roll * 500),
+                round(frame.pitch * 500),
+                round(frame.yaw * 500),
+                round(frame.throttle * 500),
+                round(frame.toe_brake_left * 500),
+                round(frame.toe_brake_right * 500),
+            )
+        )
+        key = (sticks, round(vehicle.roll * 1000), round(vehicle.pitch * 1000))
+        now = time.monotonic()
+        calm = (
+            snap.safety_state.value == "DISENGAGED"
+            and not vehicle.armed
+            and self.playback is None
+            and key == self._motion_key
+        )
+        self._motion_key = key
+        if not calm:
+            self._still_since = now
+            if self.idle:
+                self.wake()
+        elif not self.idle and now - self._still_since >= IDLE_AFTER_S:
+            self.idle = True
+            self.timer.setInterval(round(1000 / IDLE_REFRESH_HZ))
+
+    def wake(self) -> None:
+        """Back to 60 Hz now (something moved, or the core said something happened)."""
+        self._still_since = time.monotonic()
+        if self.idle:
+            self.idle = False
+            self.timer.setInterval(round(1000 / REFRESH_HZ))
+            if self.timer.isActive():
+                self.timer.start()  # the next tick one 60 Hz period from now
 
     def _refresh_mode_names(self, core: Any, vehicle: Any) -> None:
         """The mode combos list the names of the vehicle's autopilot (the link's tables), once

@@ -388,6 +388,8 @@ class WindowSession:
         *,
         timed: bool = False,
         demo: bool = False,
+        size: tuple[int, int] = (1600, 1000),
+        options: Any = None,
     ) -> None:
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
         from dataclasses import replace
@@ -423,11 +425,12 @@ class WindowSession:
                 return core
 
             kwargs["core_factory"] = factory
-        options = (
-            StartOptions(sources=("demo",), fly=True, mavlink=url)
-            if demo
-            else StartOptions(sources=(), mavlink=url)
-        )
+        if options is None:
+            options = (
+                StartOptions(sources=("demo",), fly=True, mavlink=url)
+                if demo
+                else StartOptions(sources=(), mavlink=url)
+            )
         self._tmp = tempfile.TemporaryDirectory(prefix="mc-bench-gui-")
         self.window = MainWindow(
             GuiSettings(**policy),
@@ -435,8 +438,15 @@ class WindowSession:
             settings_file=Path(self._tmp.name) / "settings.json",
             **kwargs,
         )
-        self.window.resize(1600, 1000)
+        # As `motion-cockpit` runs it (app.commands.gui): the start-up objects frozen out of the
+        # garbage collector's reach, where the window has that setting.
+        if hasattr(self.window, "freeze_heap"):
+            self.window.freeze_heap = True
+        self.window.resize(*size)
         self.refresh_ns: list[int] = []
+        # Per timed refresh: (start perf_counter_ns, refresh() alone ns, refresh + paint ns).
+        self.frames: list[tuple[int, int, int]] = []
+        self.trace: FrameTrace | None = None
         if timed:
             self.window.timer.timeout.disconnect(self.window.refresh)
             self.window.timer.timeout.connect(self._timed_refresh)
@@ -446,10 +456,18 @@ class WindowSession:
         self.core = self.window.core
 
     def _timed_refresh(self) -> None:
+        trace = self.trace
+        if trace is not None:
+            trace.frame_begin()
         t0 = time.perf_counter_ns()
         self.window.refresh()
+        t1 = time.perf_counter_ns()
         self.app.sendPostedEvents()  # the repaints this refresh asked for, now
-        self.refresh_ns.append(time.perf_counter_ns() - t0)
+        t2 = time.perf_counter_ns()
+        self.refresh_ns.append(t2 - t0)
+        self.frames.append((t0, t1 - t0, t2 - t0))
+        if trace is not None:
+            trace.frame_end(t2 - t0)
 
     def pump(self) -> None:
         self.app.processEvents(self._QEventLoop.ProcessEventsFlag.AllEvents, 5)
@@ -478,6 +496,296 @@ class WindowSession:
         if self.device is not None:
             self.device.close()
         self._tmp.cleanup()
+
+
+# ------------------------------------------------------------------ frame-time trace
+# Histogram bin edges for frame times (ms): fine below one 60 Hz frame, coarse above it.
+FRAME_BINS_MS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 10, 12, 14, 16.7, 20, 25, 33.3, 50, 75, 100)
+SLOW_EVENT_MS = 2.0  # an event handled between frames for longer than this is listed
+
+
+def frame_histogram(times_ms: Sequence[float] | np.ndarray) -> list[dict[str, Any]]:
+    """Counts of frame times per bin: [{"from_ms", "to_ms" (None = open), "count"}]."""
+    a = np.asarray(times_ms, dtype=np.float64)
+    edges = [*FRAME_BINS_MS, np.inf]
+    counts, _ = np.histogram(a, bins=edges)
+    return [
+        {"from_ms": float(lo), "to_ms": None if np.isinf(hi) else float(hi), "count": int(n)}
+        for lo, hi, n in zip(edges[:-1], edges[1:], counts, strict=True)
+    ]
+
+
+_TRACING_APP: list[Any] = []
+
+
+def tracing_application(argv: list[str]) -> Any:
+    """A QApplication whose `notify` a FrameTrace can hook (timing each event it delivers).
+    Must be made before any other QApplication; returns the existing one if there is one."""
+    from PySide6.QtWidgets import QApplication
+
+    existing = QApplication.instance()
+    if existing is not None:
+        return existing
+
+    class TracingApplication(QApplication):
+        hook: Any = None
+
+        def notify(self, receiver: Any, event: Any) -> bool:
+            hook = self.hook
+            if hook is None:
+                return super().notify(receiver, event)
+            return hook(super().notify, receiver, event)
+
+    app = TracingApplication(argv)
+    _TRACING_APP.append(app)
+    return app
+
+
+class FrameTrace:
+    """Where each timed frame's time goes: the Python sections of `refresh()` (instance methods
+    wrapped with a timer), Qt's paint events per instrument and the other events Qt delivers in
+    the frame (through the tracing application's `notify`), and the garbage collector's pauses
+    (`gc.callbacks`). Events handled between frames that take longer than SLOW_EVENT_MS are
+    listed too: they delay the next frame. Times are inclusive: Qt delivers the paint events
+    inside the window's update request, and that inside whatever event carried it. Measurement
+    only: the wrapped methods do what they did."""
+
+    def __init__(self, session: WindowSession) -> None:
+        import gc
+
+        from PySide6.QtCore import QEvent
+        from PySide6.QtWidgets import QApplication
+
+        self.session = session
+        self.app = QApplication.instance()
+        w = session.window
+        self.instruments: dict[int, str] = {}
+        named: list[tuple[str, Any]] = [
+            *(("bars", bar) for bar in w.bars.values()),
+            ("stick", w.stick),
+            ("pedals", w.pedals),
+            ("horizon", w.vehicle.horizon),
+            ("vehicle panel", w.vehicle),
+            ("link panel", w.link),
+            ("banner", w.banner),
+            ("devices", w.devices),
+            ("plot", w.plot),
+            ("tuning", w.tuning),
+            ("status bar", w.statusBar()),
+            ("tabs", w.tabs),
+        ]
+        self._named = named
+        for name, widget in named:
+            self.instruments[id(widget)] = name
+        self._cache: dict[int, str] = {}
+        t = QEvent.Type
+        self._watched = {
+            t.Paint: "paint",
+            t.UpdateRequest: "qt: update request (repaint + flush)",
+            t.LayoutRequest: "qt: layout request",
+            t.Polish: "qt: polish",
+            t.PolishRequest: "qt: polish",
+            t.StyleChange: "qt: style change",
+            t.Resize: "qt: resize",
+            t.Move: "qt: move",
+            t.Timer: "timer",
+            t.MetaCall: "queued signal",
+            t.ToolTipChange: "qt: tooltip change",
+        }
+        self.frames: list[dict[str, int]] = []
+        self.gc_pauses: list[dict[str, Any]] = []
+        self.between: list[dict[str, Any]] = []
+        self.layout_requests = 0
+        self._cur: dict[str, int] | None = None
+        self._gc_t0 = 0
+        self._gc = gc
+        self._wrapped: list[tuple[Any, str]] = []
+
+    # -- wiring
+    def wrap(self, obj: Any, attr: str, label: str) -> None:
+        """Time every call of `obj.attr` (a Python method) into the frame's `label`."""
+        fn = getattr(obj, attr, None)
+        if fn is None or not callable(fn):
+            return
+        clock = time.perf_counter_ns
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                cur = self._cur
+                if cur is not None:
+                    cur[label] = cur.get(label, 0) + clock() - t0
+
+        setattr(obj, attr, timed)
+        self._wrapped.append((obj, attr))
+
+    def wrap_refresh_sections(self) -> None:
+        """The refresh's own steps (the names the window has; a missing one is skipped)."""
+        w = self.session.window
+        core = self.session.core
+        if core is not None:
+            self.wrap(core, "snapshot", "py: core.snapshot()")
+        for attr, label in (
+            ("_refresh_controls", "py: bars, stick, pedals + plot append"),
+            ("_refresh_devices", "py: devices rows"),
+            ("_show_state", "py: banner state"),
+            ("_show_control", "py: banner buttons (control status)"),
+            ("_show_vehicle_status", "py: status-bar vehicle"),
+            ("_refresh_mode_names", "py: mode names"),
+        ):
+            self.wrap(w, attr, label)
+        self.wrap(w.alarm_wiring, "refresh", "py: alarm")
+        self.wrap(w.devices, "note_activity", "py: devices activity compare")
+        self.wrap(w.vehicle, "set_vehicle", "py: vehicle panel + horizon")
+        self.wrap(w.vehicle, "set_latency", "py: vehicle latency")
+        self.wrap(w.link, "set_values", "py: link panel")
+        self.wrap(w.log_panel, "set_log_status", "py: log panel")
+        self.wrap(w.tuning, "refresh", "py: tuning marker")
+        self.wrap(w.tuning, "set_armed", "py: tuning armed")
+        self.wrap(w.plot, "redraw", "py: plot redraw (setData)")
+
+    def start(self) -> None:
+        if self.app is not None and hasattr(type(self.app), "hook"):
+            self.app.hook = self._notify
+        self._gc.callbacks.append(self._on_gc)
+        self.session.trace = self
+
+    def stop(self) -> None:
+        if self.app is not None and hasattr(type(self.app), "hook"):
+            self.app.hook = None
+        if self._on_gc in self._gc.callbacks:
+            self._gc.callbacks.remove(self._on_gc)
+        self.session.trace = None
+
+    def clear(self) -> None:
+        self.frames.clear()
+        self.gc_pauses.clear()
+        self.between.clear()
+        self.layout_requests = 0
+
+    # -- per frame
+    def frame_begin(self) -> None:
+        self._cur = {}
+
+    def frame_end(self, total_ns: int) -> None:
+        cur = self._cur
+        self._cur = None
+        if cur is not None:
+            cur["total"] = total_ns
+            self.frames.append(cur)
+
+    def _instrument_of(self, widget: Any) -> str:
+        key = id(widget)
+        name = self._cache.get(key)
+        if name is not None:
+            return name
+        w = widget
+        name = ""
+        while w is not None:
+            name = self.instruments.get(id(w), "")
+            if name:
+                break
+            try:
+                w = w.parentWidget()
+            except (AttributeError, RuntimeError):
+                break
+        if not name:
+            name = f"other ({type(widget).__name__})"
+        self._cache[key] = name
+        return name
+
+    def _notify(self, base: Any, receiver: Any, event: Any) -> bool:
+        kind = self._watched.get(event.type())
+        if kind is None:
+            return base(receiver, event)
+        frames0 = len(self.frames)
+        t0 = time.perf_counter_ns()
+        result = base(receiver, event)
+        dt = time.perf_counter_ns() - t0
+        if kind == "paint":
+            kind = "paint: " + self._instrument_of(receiver)
+        elif kind == "qt: layout request":
+            self.layout_requests += 1
+        elif kind in ("timer", "queued signal"):
+            kind = f"{kind} → {type(receiver).__name__}"
+        cur = self._cur
+        if cur is not None:
+            cur[kind] = cur.get(kind, 0) + dt
+        elif len(self.frames) == frames0 and dt > SLOW_EVENT_MS * 1e6:
+            # (an event that held a whole frame — the refresh timer's own — is not "between")
+            self.between.append(
+                {
+                    "event": kind,
+                    "receiver": type(receiver).__name__,
+                    "ms": dt / 1e6,
+                    "t_s": t0 / 1e9,
+                }
+            )
+        return result
+
+    def _on_gc(self, phase: str, info: dict[str, Any]) -> None:
+        now = time.perf_counter_ns()
+        if phase == "start":
+            self._gc_t0 = now
+            return
+        dt = now - self._gc_t0
+        in_frame = self._cur is not None
+        self.gc_pauses.append(
+            {
+                "generation": info.get("generation"),
+                "ms": dt / 1e6,
+                "collected": info.get("collected"),
+                "in_frame": in_frame,
+            }
+        )
+        if in_frame:
+            key = f"gc: generation {info.get('generation')}"
+            self._cur[key] = self._cur.get(key, 0) + dt  # type: ignore[index]
+
+    # -- results
+    def summary(self, budget_ms: float = 1000.0 / 60.0) -> dict[str, Any]:
+        frames = self.frames
+        n = len(frames)
+        keys = sorted({k for f in frames for k in f if k != "total"})
+        sections = {}
+        for k in keys:
+            a = np.asarray([f.get(k, 0) for f in frames], dtype=np.float64) / 1e6
+            sections[k] = {
+                "mean_ms": float(a.mean()),
+                "p99_ms": float(np.percentile(a, 99)),
+                "max_ms": float(a.max()),
+                "frames_with": int((a > 0).sum()),
+            }
+        totals = np.asarray([f["total"] for f in frames], dtype=np.float64) / 1e6
+
+        def breakdown(f: dict[str, int]) -> dict[str, float]:
+            parts = sorted(
+                ((k, v / 1e6) for k, v in f.items() if k != "total"), key=lambda kv: -kv[1]
+            )
+            return {"total_ms": f["total"] / 1e6, **{k: round(v, 3) for k, v in parts[:8]}}
+
+        worst = sorted(frames, key=lambda f: -f["total"])[:10]
+        gcs = self.gc_pauses
+        gc_by_gen: dict[str, Any] = {}
+        for gen in sorted({g["generation"] for g in gcs}):
+            a = np.asarray([g["ms"] for g in gcs if g["generation"] == gen])
+            gc_by_gen[str(gen)] = {
+                "n": int(a.size),
+                "p50_ms": float(np.percentile(a, 50)),
+                "max_ms": float(a.max()),
+                "in_frame": sum(1 for g in gcs if g["generation"] == gen and g["in_frame"]),
+            }
+        return {
+            "frames": n,
+            "over_budget": int((totals > budget_ms).sum()) if n else 0,
+            "sections": sections,
+            "worst_frames": [breakdown(f) for f in worst],
+            "gc": {"pauses": len(gcs), "by_generation": gc_by_gen},
+            "slow_events_between_frames": sorted(self.between, key=lambda e: -e["ms"])[:10],
+            "layout_requests_per_frame": self.layout_requests / n if n else None,
+        }
 
 
 # ------------------------------------------------------------------ statistics and output

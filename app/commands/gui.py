@@ -206,6 +206,7 @@ def run_gui(args: argparse.Namespace) -> int:
     app.setDesktopFileName("motion-cockpit")
     apply_theme(app)
     window = MainWindow(settings, options, settings_file=args.settings)
+    window.freeze_heap = True  # no 60 ms full garbage collections in flight (main_window.py)
     # A picture is no session of the user's: its size and tab never reach settings.json.
     window.keep_settings = args.screenshot is None
     if args.tab is not None and not window.select_tab(args.tab):

@@ -22,6 +22,7 @@ from PySide6.QtWidgets import QComboBox, QHBoxLayout, QLabel, QVBoxLayout, QWidg
 
 from app.core.types import ONE_SIDED_ROLES, ROLES
 from app.widgets import theme
+from app.widgets.plot_cache import cache_static_items
 from app.widgets.ring_buffer import RingBuffer
 
 SAMPLES_PER_SECOND = 60  # the GUI tick rate: one live sample per refresh
@@ -40,6 +41,9 @@ class SignalPlot(QWidget):
         super().__init__(parent)
         self._seconds = seconds
         self.buffer = RingBuffer(int(seconds * SAMPLES_PER_SECOND * 1.5) + 2, channels=2)
+        self._appended = 0  # counts changes to the buffer: redraw() skips an unchanged one
+        self._last_t: float | None = None
+        self._drawn: tuple | None = None
         self.chooser = QComboBox()
         self.chooser.addItems(list(roles))
         self.chooser.currentTextChanged.connect(self._on_axis_changed)
@@ -69,6 +73,8 @@ class SignalPlot(QWidget):
             self.plot.addItem(curve)
             legend.addItem(curve, name)
         self._set_y_range(self.axis())
+        # Axes, grid and legend are blitted from pixmaps; only the two traces paint per frame.
+        cache_static_items(self.plot)
         top = QHBoxLayout()
         top.addWidget(QLabel("Signal:"))
         top.addWidget(self.chooser)
@@ -90,6 +96,9 @@ class SignalPlot(QWidget):
 
     def _on_axis_changed(self, role: str) -> None:
         self.buffer.clear()
+        self._appended += 1
+        self._last_t = None
+        self._drawn = None
         self._set_y_range(role)
         self.axis_changed.emit(role)
 
@@ -101,20 +110,33 @@ class SignalPlot(QWidget):
 
     def clear(self) -> None:
         self.buffer.clear()
+        self._appended += 1
+        self._last_t = None
+        self._drawn = None
         empty = np.empty(0)
         self.raw_curve.setData(empty, empty, skipFiniteCheck=True)
         self.filtered_curve.setData(empty, empty, skipFiniteCheck=True)
 
     def append(self, t_s: float, raw: float, filtered: float) -> None:
+        """One live sample; the same time again (the same snapshot) adds nothing."""
+        if t_s == self._last_t:
+            return
+        self._last_t = t_s
         self.buffer.append(t_s, raw, filtered)
+        self._appended += 1
 
     def extend(self, t_s: np.ndarray, raw: np.ndarray, filtered: np.ndarray) -> None:
         self.buffer.extend(np.asarray(t_s, dtype=float), np.vstack([raw, filtered]))
+        self._appended += 1
 
     def redraw(self, now_s: float | None = None) -> None:
         """Push the buffer to the curves, x relative to `now_s` (default: newest sample)."""
         if len(self.buffer) == 0:
             return
+        key = (self._appended, now_s)
+        if key == self._drawn:
+            return  # no new sample and the same "now": the same picture, no setData
+        self._drawn = key
         t, values = self.buffer.ordered()
         ref = t[-1] if now_s is None else now_s
         x = t - ref

@@ -58,6 +58,7 @@ from app.core.processing.profiles import (
 )
 from app.core.types import ROLE_UNUSED, DeviceInfo
 from app.widgets import theme
+from app.widgets.plot_cache import cache_static_items
 from app.widgets.value_label import MessageLabel
 
 CURVE_SAMPLES = 201
@@ -281,6 +282,10 @@ class TuningPanel(QWidget):
         self.marker.setZValue(10)
         self.marker.hide()
         self.plot.addItem(self.marker, ignoreBounds=True)
+        # Only the marker moves at the refresh rate: the axes, grid and the three curves are
+        # blitted from pixmaps (redrawn when a setting changes them), so moving the marker runs
+        # no Python paint code.
+        cache_static_items(self.plot, (self.identity_curve, self.before_curve, self.curve))
 
         form = QFormLayout()
         rows = (
