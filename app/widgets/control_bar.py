@@ -30,6 +30,8 @@ class ControlBar(QWidget):
         self._centred = centred
         self._value = 0.0
         self._present = True
+        self._font = QFont()
+        self._font_key: tuple = ()
         self.setMinimumSize(180, 34)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Fixed)
         self.setAccessibleName(f"{label} bar")
@@ -87,6 +89,16 @@ class ControlBar(QWidget):
             return theme.GRID
         return theme.LIMIT if self.at_full_deflection() else theme.NORMAL
 
+    def _label_font(self, height: float) -> QFont:
+        """The bold font of the label and number, sized to the bar (made once per height)."""
+        key = (height, self.font().key())
+        if self._font_key != key:
+            font = QFont(self.font())
+            font.setPointSizeF(max(9.0, height * 0.32))
+            font.setBold(True)
+            self._font, self._font_key = font, key
+        return self._font
+
     def paintEvent(self, event: QPaintEvent) -> None:
         painter = QPainter(self)
         painter.setRenderHint(QPainter.RenderHint.Antialiasing)
@@ -113,10 +125,7 @@ class ControlBar(QWidget):
                     track.left(), track.top() + 2, track.width() * self._value, track.height() - 4
                 )
                 painter.fillRect(bar, self.fill_colour())
-        font = QFont(self.font())
-        font.setPointSizeF(max(9.0, rect.height() * 0.32))
-        font.setBold(True)
-        painter.setFont(font)
+        painter.setFont(self._label_font(rect.height()))
         painter.setPen(theme.TEXT if self._present else theme.DIM_TEXT)
         painter.drawText(
             QRectF(rect.left() + 6, rect.top(), label_w - 8, rect.height()),
