@@ -17,7 +17,6 @@ alternate ticks, so no tick repaints both. Widgets on hidden tabs are not touche
 
 from __future__ import annotations
 
-import gc
 import logging
 import time
 from collections.abc import Callable
@@ -70,21 +69,13 @@ from app.widgets.stick_view import StickView
 from app.widgets.vehicle_panel import VehiclePanel
 from app.window_alarm import WindowAlarm
 from app.window_layout import MAPPING_TAB, NO_MOTION_TEXT, WindowLayout, group, scrolled
+from app.window_pace import REFRESH_HZ, WindowPace
 
 # Names other modules and tests import from here.
 __all__ = ["DEMO_MODE_TEXT", "NO_MOTION_TEXT", "MainWindow", "StartOptions"]
 
 log = logging.getLogger(__name__)
 
-REFRESH_HZ = 60
-# Nothing moves (disengaged, disarmed, sticks and horizon still, no playback) for IDLE_AFTER_S:
-# the refresh drops to IDLE_REFRESH_HZ; the first movement seen, or any core event (a state
-# change, the e-stop, a lost link or device, an arm), brings 60 Hz back at once.
-IDLE_REFRESH_HZ = 10
-IDLE_AFTER_S = 1.0
-# The link's statistics (latency, send rate, frames sent) change every frame and cannot be read
-# at 60 Hz: their numbers are shown at NUMBERS_HZ.
-NUMBERS_HZ = 10
 # The pyqtgraph views redraw every PLOT_DIVIDER-th tick (60 / 2 = 30 Hz), the time plot and the
 # tuning marker on different ticks; everything else updates every tick.
 PLOT_DIVIDER = 2
@@ -98,14 +89,6 @@ BAR_LABELS = {
 }
 TOE_BRAKES = ("toe_brake_left", "toe_brake_right")
 STATUS_MESSAGE_MS = 8000
-# Once a core runs (its first refresh; with MainWindow.freeze_heap, as the app runs), the
-# objects built so far are moved out of the garbage collector's reach: a full collection of
-# the ~100,000 objects the window, pymavlink and pyqtgraph make took 58-66 ms holding the GIL
-# (the single 46-76 ms frames, and a stall of the input thread too); after gc.freeze() it
-# takes well under a millisecond. The core's start (core_lifecycle, engine.settle_heap) has
-# already collected and frozen the heap once; this later, cheap pass freezes what the first
-# refreshes made (plot items, caches) without another full collection.
-GC_FREEZE_AFTER_MS = 1000
 MINIMUM_SIZE = (1024, 600)  # a 7" cockpit panel
 ENGAGE_NOTE_S = 8.0  # how long a refused engage's reason stays on the banner
 NO_CORE_STATE = "NO CONTROL CORE"
@@ -140,13 +123,6 @@ class CoreEvents(QObject):
             return
         # Emitting from a non-GUI thread: Qt queues it to this object's (the GUI) thread.
         self.event.emit(kind, payload)
-
-
-def freeze_heap() -> None:
-    """Collect the young generations (cheap), then freeze every object alive now: the full
-    collections that follow skip them (the window's widgets, the imported modules, the core)."""
-    gc.collect(1)
-    gc.freeze()
 
 
 def _command_text(payload: object) -> str:
@@ -192,11 +168,6 @@ class MainWindow(QMainWindow):
         self._blanked = False
         self.playback: Any | None = None  # app.widgets.playback.LogPlayback when a log is open
         self.refresh_count = 0
-        self._heap_frozen_for: Any | None = None  # the core whose start-up objects are frozen
-        self._motion_key: tuple = ()
-        self._still_since = 0.0
-        self.idle = False  # the refresh runs at IDLE_REFRESH_HZ: nothing moves
-        self._numbers_at = 0.0
 
         self.setWindowTitle("Motion Cockpit")
         self.setObjectName("motion-cockpit")
@@ -212,6 +183,7 @@ class MainWindow(QMainWindow):
 
         self._build_shortcuts()
         self.alarm_wiring = WindowAlarm(self, alarm_player)
+        self.pace = WindowPace(self)
         self.alarm = self.alarm_wiring.controller  # tests and the refresh read them
         self.alarm_status = self.alarm_wiring.status
         # The vehicle flown, named by its system id, always in the status bar's corner.
@@ -710,9 +682,7 @@ class MainWindow(QMainWindow):
             return
         snap = core.snapshot()
         self._blanked = False
-        if self.freeze_heap and self._heap_frozen_for is not core:
-            self._heap_frozen_for = core
-            QTimer.singleShot(GC_FREEZE_AFTER_MS, freeze_heap)
+        self.pace.core_seen(core)
         if self.playback is None:
             self._refresh_controls(snap)
         self._refresh_devices(snap.devices)
@@ -747,9 +717,7 @@ class MainWindow(QMainWindow):
         self._show_vehicle_status(snap.vehicle, control)
         self._refresh_mode_names(core, snap.vehicle)
         stats = snap.link
-        now = time.monotonic()
-        if stats is not None and now - self._numbers_at >= 1.0 / NUMBERS_HZ:
-            self._numbers_at = now
+        if stats is not None and self.pace.numbers_due():
             self.link.set_values(
                 p50_ms=stats.latency_p50_ms,
                 p99_ms=stats.latency_p99_ms,
@@ -777,50 +745,17 @@ class MainWindow(QMainWindow):
                 self.motion_panel.update_snapshot(snap.motion)
         if self.refresh_count % PLOT_DIVIDER == 1:
             self.tuning.refresh(snap)
-        self._pace(snap)
+        self.pace.pace(snap)
 
     # ------------------------------------------------------------------ refresh rate
-    def _pace(self, snap: Any) -> None:
-        """60 Hz while anything moves or the vehicle could fly; IDLE_REFRESH_HZ once nothing
-        has moved for IDLE_AFTER_S while disengaged and disarmed."""
-        frame, vehicle = snap.frame, snap.vehicle
-        sticks = (
-            ()
-            if frame is None
-            else (
-                round(frame.roll * 500),
-                round(frame.pitch * 500),
-                round(frame.yaw * 500),
-                round(frame.throttle * 500),
-                round(frame.toe_brake_left * 500),
-                round(frame.toe_brake_right * 500),
-            )
-        )
-        key = (sticks, round(vehicle.roll * 1000), round(vehicle.pitch * 1000))
-        now = time.monotonic()
-        calm = (
-            snap.safety_state.value == "DISENGAGED"
-            and not vehicle.armed
-            and self.playback is None
-            and key == self._motion_key
-        )
-        self._motion_key = key
-        if not calm:
-            self._still_since = now
-            if self.idle:
-                self.wake()
-        elif not self.idle and now - self._still_since >= IDLE_AFTER_S:
-            self.idle = True
-            self.timer.setInterval(round(1000 / IDLE_REFRESH_HZ))
+    @property
+    def idle(self) -> bool:
+        """The refresh runs at the idle rate: nothing moves (app.window_pace)."""
+        return self.pace.idle
 
     def wake(self) -> None:
-        """Back to 60 Hz now (something moved, or the core said something happened)."""
-        self._still_since = time.monotonic()
-        if self.idle:
-            self.idle = False
-            self.timer.setInterval(round(1000 / REFRESH_HZ))
-            if self.timer.isActive():
-                self.timer.start()  # the next tick one 60 Hz period from now
+        """Back to the full refresh rate now."""
+        self.pace.wake()
 
     def _refresh_mode_names(self, core: Any, vehicle: Any) -> None:
         """The mode combos list the names of the vehicle's autopilot (the link's tables), once
