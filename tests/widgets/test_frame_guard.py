@@ -14,8 +14,9 @@ import pytest
 from PySide6.QtCore import QEvent, QObject
 from PySide6.QtWidgets import QApplication, QWidget
 
-from app.main_window import IDLE_REFRESH_HZ, REFRESH_HZ, MainWindow, StartOptions
+from app.main_window import MainWindow, StartOptions
 from app.settings import GuiSettings
+from app.window_pace import IDLE_REFRESH_HZ, REFRESH_HZ
 
 # GUI-thread CPU time (not wall time: a descheduled process does not count) of one refresh
 # plus the paint it causes. A frame of the flying demo costs a few milliseconds; 50 ms of CPU
