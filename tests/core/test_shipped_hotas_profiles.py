@@ -169,6 +169,12 @@ def test_hotas_4_with_the_tflight4_module_maps_twist_throttle_hat_and_estop(stor
     assert (f.aux["gimbal_pitch"], f.aux["gimbal_yaw"]) == (-1.0, 1.0)
     f = d.send(key(BTN_START, 1))
     assert f.actions == ("estop",)
+    # The gamepad codes fill the mask in code order: BTN_START is bit 11, as BTN_BASE6 is on
+    # the 12-button sticks.
+    assert f.buttons == 1 << 11
+    assert [p.mask_layout()[i][1] for i in range(14)] == [
+        P.button_name(c) for c in range(0x130, 0x13E)
+    ]
     assert prof.rc_channels == {}  # no aux axis: the paddles share ABS_RZ with the twist
 
 
