@@ -275,6 +275,9 @@ class CockpitCore:
         )
         self.link_url = config.mavlink or ""
         self._forced: list[Profile] = []
+        # Profile problems already said (each names device, profile and field): a replug says
+        # them again at debug level only (a loose cable must not repeat them ten times).
+        self._said_problems: set[str] = set()
         self._devices: dict[str, DeviceStatus] = {}
         self._listeners: list[Callable[[str, Any], None]] = []
         # The vehicle's story (link lost / regained, vehicle changed, arm, failsafe, e-stop...)
@@ -430,7 +433,7 @@ class CockpitCore:
     def _attach(self, device_id: str, info: DeviceInfo) -> None:
         profile = self._profile_for(info)
         for problem in self.pipeline.attach(device_id, info, profile):
-            log.warning("device %s with profile %s: %s", info.identity.name, profile.name, problem)
+            self._say_once(problem)  # each names the device, its USB id, the profile, the field
         self.safety.set_dead_zones(self.pipeline.dead_zones())
         centred = [code for role, code in profile.role_axes().items() if role in CENTRED_ROLES]
         self.loop.set_centred_axes(device_id, centred)
@@ -461,7 +464,14 @@ class CockpitCore:
         try:
             link.rc_map = link.rc_map.with_extra(extra)
         except ValueError as exc:
-            log.warning("profile rc_channels %s not used: %s", extra, exc)
+            self._say_once(f"profile rc_channels {extra} not used: {exc}")
+
+    def _say_once(self, problem: str) -> None:
+        if problem in self._said_problems:
+            log.debug("%s (said before)", problem)
+            return
+        self._said_problems.add(problem)
+        log.warning("%s", problem)
 
     def _profile_for(self, info: DeviceInfo) -> Profile:
         for profile in self._forced:
