@@ -137,7 +137,12 @@ class VehicleView:
     base_mode: int = 0
     prearm_ok: bool | None = None
     t_prearm_ok: float | None = None  # first SYS_STATUS with the pre-arm bit set
-    alt_m: float | None = None
+    alt_m: float | None = None  # GLOBAL_POSITION_INT relative_alt: above home
+    # LOCAL_POSITION_NED -z: above the estimator's origin. PX4 SIH's relative_alt jumps by
+    # 1.3-1.7 m between two messages 20 ms apart in flight (10 times in 12 s, measured
+    # 2026-12-25) while its AMSL `alt` and local z move smoothly: a test of holding a height
+    # on PX4 reads this one.
+    local_alt_m: float | None = None
     heading_deg: float | None = None
     roll_deg: float = 0.0
     pitch_deg: float = 0.0
@@ -252,6 +257,8 @@ class Observer:
                         v.t_prearm_ok = now
                 elif kind == "GLOBAL_POSITION_INT":
                     v.alt_m = msg.relative_alt / 1000.0
+                elif kind == "LOCAL_POSITION_NED":
+                    v.local_alt_m = -msg.z
                 elif kind == "ATTITUDE":
                     v.heading_deg = math.degrees(msg.yaw) % 360.0
                     v.roll_deg = math.degrees(msg.roll)

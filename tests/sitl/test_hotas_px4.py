@@ -114,7 +114,10 @@ def test_a_button_mapped_to_hold_switches_px4_to_auto_loiter(pool, tmp_path):
                 obs.wait(lambda v: v.armed, ARM_S, "PX4 armed through the authority")
                 # POSCTL: throttle above centre climbs; then centred, it holds the height.
                 x52.move(ABS_Z, 230)
-                obs.wait(lambda v: (v.alt_m or 0) > 3.0, CLIMB_S, "PX4 above 3 m")
+                # Heights from the local frame: PX4 SIH's relative_alt jumps by ~1.5 m now and
+                # then in flight (VehicleView.local_alt_m); one such jump once passed "above 3 m"
+                # at 1.7 m and once failed the hold below (4.76 -> 3.23 m in 3 s).
+                obs.wait(lambda v: (v.local_alt_m or 0) > 3.0, CLIMB_S, "PX4 above 3 m")
                 x52.move(ABS_Z, 128)
                 # PX4 takes a stick change of more than COM_RC_STICK_OV (30 %) within its
                 # window for the pilot taking over and leaves AUTO.LOITER at once ("Pilot took
@@ -131,15 +134,20 @@ def test_a_button_mapped_to_hold_switches_px4_to_auto_loiter(pool, tmp_path):
                 t_loiter = time.monotonic()
                 asked = [m for m in tap.messages("COMMAND_LONG", t_press) if m.msg.command == 176]
                 assert asked, "no DO_SET_MODE after the press"
-                alt = obs.snapshot().alt_m
+                alt = obs.snapshot().local_alt_m
                 # It holds there with our sticks unchanged (no "pilot took over").
+                heights = []
                 obs.wait(
-                    lambda v: v.t_heartbeat > t_loiter + 3.0, 10.0, "three more seconds heard"
+                    lambda v: heights.append(v.local_alt_m) or v.t_heartbeat > t_loiter + 3.0,
+                    10.0, "three more seconds heard",
                 )
                 v = obs.snapshot()
                 assert v.custom_mode == loiter, f"left AUTO.LOITER: {v.texts[-4:]}"
-                assert abs((v.alt_m or 0) - (alt or 0)) < 1.5
-                print(f"hold pressed → AUTO.LOITER in {t_loiter - t_press:.2f} s at {alt} m; "
+                assert alt is not None and alt > 2.0, alt
+                drift = max(abs(h - alt) for h in heights if h is not None)
+                assert drift < 1.0, f"left its height by {drift:.2f} m: {heights[::10]}"
+                print(f"hold pressed → AUTO.LOITER in {t_loiter - t_press:.2f} s at {alt:.2f} m "
+                      f"(±{drift:.2f}); "
                       f"DO_SET_MODE sent {len(asked)}x; the vehicle said {tap.vehicle_said[-4:]}")
                 core.land()
                 obs.wait(lambda v: not v.armed, LANDED_S, "PX4 landed and disarmed itself")
