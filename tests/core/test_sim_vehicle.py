@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import socket
 import struct
@@ -18,6 +19,7 @@ from app.core.sim.vehicle import (
     POSCTL,
     STABILIZED,
     TAKEOFF,
+    TELEMETRY_DATAGRAM_MAX,
     SimParams,
     SimVehicle,
     SimVehicleModel,
@@ -361,6 +363,32 @@ def test_endpoint_sends_px4_quadrotor_heartbeat_and_telemetry_in_mavlink2(sim, g
     assert of_type(messages, "VFR_HUD") and of_type(messages, "SYS_STATUS")
     imu = of_type(messages, "HIGHRES_IMU")
     assert imu and imu[-1].zacc == pytest.approx(-9.81, abs=0.05)
+
+
+def test_a_telemetry_round_shares_datagrams_of_whole_messages_in_sequence(sim, gcs):
+    """The messages due in one telemetry round go out back to back in one datagram (a second
+    one only past TELEMETRY_DATAGRAM_MAX bytes): the receiver wakes once per round, not once
+    per message. Each datagram holds whole messages only, and the sequence numbers run on
+    across datagrams with no gap, as one message per datagram had them."""
+    messages = gcs.collect(1.5)
+    assert len(messages) > 100  # ~160 messages/s at rest
+    sizes, per_datagram, leftovers = [], [], 0
+    for data in gcs.raw:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        parsed = parser.parse_buffer(data) or []
+        leftovers += parser.buf_len()
+        assert all(m.get_type() != "BAD_DATA" for m in parsed), parsed
+        sizes.append(len(data))
+        per_datagram.append(len(parsed))
+    assert leftovers == 0, "a datagram ends inside a message"
+    assert max(sizes) <= TELEMETRY_DATAGRAM_MAX
+    # ATTITUDE and HIGHRES_IMU are both due every 20 ms: never alone in their round.
+    assert len(gcs.raw) <= len(messages) / 1.8, (len(gcs.raw), len(messages))
+    assert max(per_datagram) >= 3
+    seqs = [m.get_seq() for m in messages]
+    gaps = [(a, b) for a, b in itertools.pairwise(seqs) if b != (a + 1) % 256]
+    assert not gaps, gaps[:5]
 
 
 def test_manual_control_filtering_like_px4_any_sender_aimed_at_it(sim, gcs):

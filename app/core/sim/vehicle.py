@@ -85,6 +85,9 @@ _DEFAULT_INTERVALS_S = {
     "RC_CHANNELS": 0.2,
     "GIMBAL_DEVICE_ATTITUDE_STATUS": 0.1,  # the payload (app/core/sim/gimbal.py)
 }
+# A telemetry round's messages share datagrams up to this size (well under any MTU a
+# loopback or LAN path has; one MAVLink 2 message is at most 280 bytes).
+TELEMETRY_DATAGRAM_MAX = 1200
 _REST_STEP_S = 0.02  # physics step while disarmed on the ground (the telemetry's fastest rate)
 _MSG_IDS = {getattr(mav2, f"MAVLINK_MSG_ID_{name}"): name for name in _DEFAULT_INTERVALS_S}
 # REQUEST_DATA_STREAM groups, as ArduPilot sorts its messages into them.
@@ -302,6 +305,34 @@ class SimVehicle:
     def _send(self, msg: Any) -> None:
         try:
             self._conn.mav.send(msg)
+        except OSError as exc:
+            log.debug("sim vehicle send: %s", exc)
+
+    def _send_batch(self, msgs: list[Any]) -> None:
+        """The messages due in one telemetry round, packed back to back into as few writes
+        (datagrams) of at most TELEMETRY_DATAGRAM_MAX bytes as they fit in, as an autopilot's
+        UDP link may send them: one wake-up of the receiver for the round instead of one per
+        message (at rest that was ~160 datagrams/s, now ~50). Sequence numbers and counters
+        advance as `MAVLink.send` advances them."""
+        mav = self._conn.mav
+        chunk: list[bytes] = []
+        size = 0
+        for msg in msgs:
+            buf = msg.pack(mav)
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(buf)
+            if chunk and size + len(buf) > TELEMETRY_DATAGRAM_MAX:
+                self._write(b"".join(chunk))
+                chunk, size = [], 0
+            chunk.append(buf)
+            size += len(buf)
+        if chunk:
+            self._write(b"".join(chunk))
+
+    def _write(self, data: bytes) -> None:
+        try:
+            self._conn.write(data)
         except OSError as exc:
             log.debug("sim vehicle send: %s", exc)
 
@@ -697,8 +728,7 @@ class SimVehicle:
         state = self.state()
         boot_ms = self._boot_ms()
         mav = self._conn.mav
-        for name in due:
-            self._send(self._encode(name, state, boot_ms, mav))
+        self._send_batch([self._encode(name, state, boot_ms, mav) for name in due])
 
     def _autopilot_version(self) -> Any:
         zeros = [0] * 8
