@@ -3,11 +3,14 @@
 
 from __future__ import annotations
 
+import collections
 import itertools
 import math
+import random
 import socket
 import struct
 import time
+import types
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -389,6 +392,29 @@ def test_a_telemetry_round_shares_datagrams_of_whole_messages_in_sequence(sim, g
     seqs = [m.get_seq() for m in messages]
     gaps = [(a, b) for a, b in itertools.pairwise(seqs) if b != (a + 1) % 256]
     assert not gaps, gaps[:5]
+
+
+def test_telemetry_keeps_its_rate_when_the_loop_wakes_with_jitter():
+    """The loop wakes every 20 ms at rest, a little late by a varying amount; a 50 Hz message
+    is due every round and must go out every round (it went out at ~37 Hz when its next time
+    was counted from the wake-up). Deterministic: the rounds' times are given."""
+    vehicle = SimVehicle("udpin:127.0.0.1:0")
+    vehicle._conn = types.SimpleNamespace(mav=mavlink.MAVLink(None))
+    sent: list[str] = []
+    vehicle._send_batch = lambda msgs: sent.extend(m.get_type() for m in msgs)
+    jitter = random.Random(7)
+    rounds = 500
+    for k in range(rounds):
+        vehicle._telemetry(100.0 + 0.02 * k + jitter.uniform(0.0, 0.0015))
+    counts = collections.Counter(sent)
+    assert counts["ATTITUDE"] == rounds  # interval 20 ms
+    assert counts["HIGHRES_IMU"] == rounds
+    assert abs(counts["GLOBAL_POSITION_INT"] - rounds / 5) <= 1  # 100 ms
+    assert abs(counts["HEARTBEAT"] - rounds / 50) <= 1  # 1 s
+    # A stall of 0.5 s: one message when it ends, not a burst to catch up.
+    before = len([n for n in sent if n == "ATTITUDE"])
+    vehicle._telemetry(100.0 + 0.02 * rounds + 0.5)
+    assert collections.Counter(sent)["ATTITUDE"] == before + 1
 
 
 def test_manual_control_filtering_like_px4_any_sender_aimed_at_it(sim, gcs):

@@ -88,6 +88,9 @@ _DEFAULT_INTERVALS_S = {
 # A telemetry round's messages share datagrams up to this size (well under any MTU a
 # loopback or LAN path has; one MAVLink 2 message is at most 280 bytes).
 TELEMETRY_DATAGRAM_MAX = 1200
+# A message may go out this much before it is due, so the wake-up jitter of the loop that
+# sends it (which wakes at the fastest message's rate) never pushes it to the round after.
+_DUE_SLACK_S = 0.002
 _REST_STEP_S = 0.02  # physics step while disarmed on the ground (the telemetry's fastest rate)
 _MSG_IDS = {getattr(mav2, f"MAVLINK_MSG_ID_{name}"): name for name in _DEFAULT_INTERVALS_S}
 # REQUEST_DATA_STREAM groups, as ArduPilot sorts its messages into them.
@@ -720,9 +723,15 @@ class SimVehicle:
         for name, interval in self._intervals.items():
             if interval <= 0:
                 continue
-            if now >= self._next_due.get(name, 0.0):
+            due_at = self._next_due.get(name, 0.0)
+            if now >= due_at - _DUE_SLACK_S:
                 due.append(name)
-                self._next_due[name] = now + interval
+                # From when it was due, not from this wake-up: a loop that woke a little
+                # later last round than this one must not skip a round (ATTITUDE "at 50 Hz"
+                # went out at ~37 Hz). Late by a whole interval (a stall, or the first one):
+                # start again from now.
+                following = due_at + interval
+                self._next_due[name] = following if following > now else now + interval
         if not due:
             return  # most rounds of the 250 Hz physics loop: no snapshot to build
         state = self.state()
