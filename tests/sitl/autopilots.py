@@ -139,9 +139,9 @@ class VehicleView:
     t_prearm_ok: float | None = None  # first SYS_STATUS with the pre-arm bit set
     alt_m: float | None = None  # GLOBAL_POSITION_INT relative_alt: above home
     # LOCAL_POSITION_NED -z: above the estimator's origin. PX4 SIH's relative_alt jumps by
-    # 1.3-1.7 m between two messages 20 ms apart in flight (10 times in 12 s, measured
-    # 2026-12-25) while its AMSL `alt` and local z move smoothly: a test of holding a height
-    # on PX4 reads this one.
+    # 1.1-1.7 m between two messages 20 ms apart in flight (8-10 times in 12 s, measured
+    # 2026-12-25; docs/sitl.md) while its AMSL `alt` and local z move smoothly: a test of
+    # holding a height on PX4 reads this one.
     local_alt_m: float | None = None
     heading_deg: float | None = None
     roll_deg: float = 0.0

@@ -306,10 +306,7 @@ class SimVehicle:
                     log.warning("sim vehicle ignored malformed %s: %s", msg.get_type(), exc)
 
     def _send(self, msg: Any) -> None:
-        try:
-            self._conn.mav.send(msg)
-        except OSError as exc:
-            log.debug("sim vehicle send: %s", exc)
+        self._send_batch([msg])
 
     def _send_batch(self, msgs: list[Any]) -> None:
         """The messages due in one telemetry round, packed back to back into as few writes
