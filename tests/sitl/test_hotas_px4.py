@@ -98,8 +98,30 @@ def test_px4_reports_the_aux_values_we_send_in_its_manual_control_and_uorb(pool,
                 x52.stop()
 
 
+# PX4 SIH losing its own simulated sensors in flight (seen once in CI, 0.3 s after the arm:
+# "BARO #0 failed:  TIMEOUT!", then "Preflight Fail: No valid data from Baro 0 / Compass 0",
+# "Failsafe activated", STABILIZED, "Switching to Hold is currently not available").
+SIH_SENSORS_LOST = r"failed: +TIMEOUT|No valid data from"
+
+
 def test_a_button_mapped_to_hold_switches_px4_to_auto_loiter(pool, tmp_path):
+    """Flown again once, on a fresh PX4, only when PX4 itself said its simulated sensors
+    stopped: such a flight says nothing of the hold button. Any other failure stands."""
     ap = pool.ready(PX4)
+    t_start = time.monotonic()
+    try:
+        _hold_flight(ap, tmp_path)
+    except AssertionError:
+        said = ap.observer.text_since(t_start, SIH_SENSORS_LOST)
+        if said is None:
+            raise
+        print(f"PX4 said {said!r} (its simulator, not our link): flying again on a fresh PX4")
+        ap = pool.fresh(PX4)
+        ap.wait_ready()
+        _hold_flight(ap, tmp_path)
+
+
+def _hold_flight(ap, tmp_path) -> None:
     obs = ap.observer
     loiter = ap.mode_number("AUTO.LOITER")
     with tapped(ap) as tap:

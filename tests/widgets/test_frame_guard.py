@@ -95,6 +95,10 @@ def test_a_refresh_with_nothing_changed_paints_no_instrument(flying, qtbot):
         snap = live()
         t_taken = time.monotonic()
         w.core.snapshot = lambda snap=snap: snap
+        # The link numbers are shown at 10 Hz: make the first refresh below one that shows
+        # them, or a refresh counted later may be the first to show this snapshot's numbers
+        # (CI, loaded: {'link': 2}).
+        w.pace._numbers_at = float("-inf")
         for _ in range(2):  # the first refreshes show this snapshot
             w.refresh()
             app.sendPostedEvents()
